@@ -1,0 +1,46 @@
+"""Spray deposition on the canopy plane and the run's coverage, waste and uniformity metrics.
+
+Typical use, after a simulated run::
+
+    dep = deposit(t, p_world_spray, d_world_spray, pump_on, row=row, canopy_y=y_canopy)
+    metrics = spray_metrics(dep, reference_speed=0.3, spray_width=0.3).as_dict()
+
+``deposit`` also takes (K, N, 3) poses and (K, N) pump states for N nozzles (boom baselines).
+"""
+
+from vinespray.spray.deposition import (
+    CanopyGrid,
+    Deposit,
+    DepositionConfig,
+    SprayInputError,
+    deposit,
+    foliage_fraction,
+)
+from vinespray.spray.flow import modulated_flow, nozzle_flow
+from vinespray.spray.metrics import SprayMetrics, nominal_dose, spray_metrics
+from vinespray.spray.nozzle import (
+    NozzleConfig,
+    footprint_radius,
+    pass_profile,
+    spray_width_for_overlap,
+    stroke_cv,
+)
+
+__all__ = [
+    "CanopyGrid",
+    "Deposit",
+    "DepositionConfig",
+    "NozzleConfig",
+    "SprayInputError",
+    "SprayMetrics",
+    "deposit",
+    "foliage_fraction",
+    "footprint_radius",
+    "modulated_flow",
+    "nominal_dose",
+    "nozzle_flow",
+    "pass_profile",
+    "spray_metrics",
+    "spray_width_for_overlap",
+    "stroke_cv",
+]

@@ -1,0 +1,265 @@
+"""The spray nozzle: cone geometry, deposition profile, pump timing, and stroke-spacing helpers.
+
+Model
+-----
+The nozzle sprays a cone of full angle ``spray_angle_deg`` around its spray direction ``d``. The
+liquid is distributed over the rays of the cone by a *profile* ``p(u)``, stated the way single
+nozzle patterns are usually measured: as the dose on a plane perpendicular to the spray axis, as a
+function of the normalised radius ``u = tan(theta) / tan(half_angle)`` in ``[0, 1]`` (``theta`` is
+the angle of a ray off the axis; ``u = 1`` is the cone's edge). Because rays are straight, that
+description does not depend on the distance of the perpendicular plane, and it fixes the liquid
+per solid angle exactly; :mod:`vinespray.spray.deposition` projects it onto the (possibly oblique)
+canopy plane with the ``1/r^2`` and obliquity factors. Profiles:
+
+``"uniform"``      ``p = 1`` (an evenly filled disc on a perpendicular plane, a full-cone nozzle);
+``"gaussian"``     ``p = exp(-u^2 / (2 sigma^2))``, ``sigma = gaussian_sigma`` relative to the
+                   footprint radius, cut at the cone's edge;
+``"hollow_cone"``  ``p = exp(-(u - ring_radius)^2 / (2 ring_width^2))``, a ring: hollow-cone
+                   nozzles put most liquid in an annulus near the cone's edge.
+
+Defaults and where they come from
+---------------------------------
+- ``spray_angle_deg = 80``: vineyard and orchard sprayers mostly carry hollow-cone disc-core or
+  ceramic-core nozzles rated at 80 deg (e.g. the Albuz ATR 80 series, whose name is its rated
+  angle at the catalogue pressures of about 5-10 bar).
+- ``flow_l_per_min = 0.6``: the small ATR sizes deliver roughly 0.4-1.0 L/min at 5-10 bar
+  (the larger sizes more: sprayers101.com's nozzle-table article reads 1.83 L/min for a red ATR
+  at 9 bar); 0.6 L/min sits in the small-size range a battery pump on a robot can feed.
+- ``profile = "hollow_cone"`` with ``ring_radius = 0.7``, ``ring_width = 0.15``: an annular
+  pattern as reported for hollow-cone nozzles on patternators (e.g. Tamagnone, Balsari, Marucco,
+  2014, on 60 hollow-cone nozzle models at 5 bar); the ring's radius and width are assumed shape
+  parameters, not measured values.
+- ``spray_distance = 0.3 m``: assumed (the paper does not state its spray-frame offset); it puts
+  an 80 deg footprint of 0.5 m diameter on the canopy. Align it with the robot's tool offset.
+- Pump timing (``pump_on_delay_s = 0.15``, ``pump_off_delay_s = 0.10``,
+  ``flow_time_constant_s = 0.05``): assumed values for a small on/off pump and hose (the paper
+  switches the pump from a microcontroller and gives no timing); set them from a measurement.
+- ``max_throw = 2.0 m``: spray that would land farther than this from the nozzle is counted as
+  lost (it would drift or fall); it also bounds the work for grazing nozzle angles.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vinespray.schema import require
+
+FloatArray = NDArray[np.float64]
+Profile = Literal["uniform", "gaussian", "hollow_cone"]
+
+
+def _finite(value: float) -> bool:
+    return isinstance(value, int | float) and math.isfinite(value)
+
+
+@dataclass(frozen=True)
+class NozzleConfig:
+    """One spray nozzle and its pump (defaults and their sources: see the module docstring)."""
+
+    flow_l_per_min: float = 0.6  # [L/min] flow with the pump fully on, at the rated pressure
+    spray_angle_deg: float = 80.0  # [deg] full cone angle
+    spray_distance: float = 0.3  # [m] nozzle to spray frame along the spray direction
+    profile: Profile = "hollow_cone"  # deposition profile across the cone
+    gaussian_sigma: float = 0.5  # [-] "gaussian": sigma relative to the footprint radius
+    ring_radius: float = 0.7  # [-] "hollow_cone": ring centre relative to the footprint radius
+    ring_width: float = 0.15  # [-] "hollow_cone": ring sigma relative to the footprint radius
+    pump_on_delay_s: float = 0.15  # [s] commanded on -> liquid starts leaving the nozzle
+    pump_off_delay_s: float = 0.10  # [s] commanded off -> flow starts to stop
+    flow_time_constant_s: float = 0.05  # [s] first-order rise/fall of the flow (0 = a step)
+    max_throw: float = 2.0  # [m] spray landing farther than this from the nozzle is lost
+
+    def __post_init__(self) -> None:
+        require(
+            _finite(self.flow_l_per_min) and self.flow_l_per_min > 0,
+            "flow_l_per_min",
+            self.flow_l_per_min,
+            "must be a finite number > 0 [L/min]",
+        )
+        require(
+            _finite(self.spray_angle_deg) and 0.0 < self.spray_angle_deg < 170.0,
+            "spray_angle_deg",
+            self.spray_angle_deg,
+            "must be in (0, 170) [deg]",
+        )
+        require(
+            _finite(self.spray_distance) and self.spray_distance > 0,
+            "spray_distance",
+            self.spray_distance,
+            "must be a finite number > 0 [m]",
+        )
+        require(
+            self.profile in ("uniform", "gaussian", "hollow_cone"),
+            "profile",
+            self.profile,
+            "expected 'uniform', 'gaussian' or 'hollow_cone'",
+        )
+        require(
+            _finite(self.gaussian_sigma) and self.gaussian_sigma > 0,
+            "gaussian_sigma",
+            self.gaussian_sigma,
+            "must be a finite number > 0",
+        )
+        require(
+            _finite(self.ring_radius) and 0.0 <= self.ring_radius <= 1.0,
+            "ring_radius",
+            self.ring_radius,
+            "must be in [0, 1]",
+        )
+        require(
+            _finite(self.ring_width) and self.ring_width > 0,
+            "ring_width",
+            self.ring_width,
+            "must be a finite number > 0",
+        )
+        for name in ("pump_on_delay_s", "pump_off_delay_s", "flow_time_constant_s"):
+            value = getattr(self, name)
+            require(_finite(value) and value >= 0, name, value, "must be a finite number >= 0 [s]")
+        require(
+            _finite(self.max_throw) and self.max_throw > 0,
+            "max_throw",
+            self.max_throw,
+            "must be a finite number > 0 [m]",
+        )
+
+    @property
+    def half_angle_rad(self) -> float:
+        """[rad] half the full spray angle."""
+        return math.radians(self.spray_angle_deg) / 2.0
+
+    @property
+    def flow_l_per_s(self) -> float:
+        """[L/s] rated flow."""
+        return self.flow_l_per_min / 60.0
+
+    def profile_weight(self, u: ArrayLike, *, dtype: type = np.float64) -> NDArray[Any]:
+        """Unnormalised profile ``p(u)`` at normalised radii ``u`` (any shape; 0 outside [0, 1],
+        NaN stays NaN), computed in ``dtype``."""
+        us: NDArray[Any] = np.asarray(u, dtype=dtype)
+        if self.profile == "uniform":
+            w = np.ones_like(us)
+        else:
+            centre, sigma = (
+                (0.0, self.gaussian_sigma)
+                if self.profile == "gaussian"
+                else (self.ring_radius, self.ring_width)
+            )
+            w = us - dtype(centre)
+            w *= dtype(1.0 / sigma)
+            w *= w
+            w *= dtype(-0.5)
+            np.exp(w, out=w)
+        with np.errstate(invalid="ignore"):
+            np.copyto(w, dtype(0.0), where=(us < 0.0) | (us > 1.0))
+        return w
+
+    @property
+    def profile_norm(self) -> float:
+        """``N = 2 * integral_0^1 p(u) u du``: the dose on a perpendicular plane at distance ``h``
+        is ``flow * p(u) / (pi R^2 N)`` with ``R = h tan(half_angle)`` (exact, closed forms)."""
+        if self.profile == "uniform":
+            return 1.0
+        if self.profile == "gaussian":
+            s2 = self.gaussian_sigma**2
+            return 2.0 * s2 * (1.0 - math.exp(-0.5 / s2))
+        u0, w = self.ring_radius, self.ring_width
+        # integral of (v + u0) exp(-v^2 / 2w^2) dv for v = u - u0 from -u0 to 1 - u0
+        a, b = -u0, 1.0 - u0
+        first = w * w * (math.exp(-0.5 * (a / w) ** 2) - math.exp(-0.5 * (b / w) ** 2))
+        second = (
+            u0
+            * w
+            * math.sqrt(math.pi / 2.0)
+            * (math.erf(b / (w * math.sqrt(2.0))) - math.erf(a / (w * math.sqrt(2.0))))
+        )
+        return 2.0 * (first + second)
+
+
+def footprint_radius(nozzle: NozzleConfig, *, distance: float | None = None) -> float:
+    """[m] radius of the wetted disc on a canopy perpendicular to the spray axis.
+
+    ``distance`` [m] from the nozzle to the canopy defaults to ``nozzle.spray_distance`` (the spray
+    frame on the canopy). A tilted nozzle wets an ellipse that is larger than this disc.
+    """
+    h = nozzle.spray_distance if distance is None else float(distance)
+    return h * math.tan(nozzle.half_angle_rad)
+
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(96)
+
+
+def pass_profile(nozzle: NozzleConfig, z: ArrayLike, *, speed: float) -> FloatArray:
+    """[L/m^2] dose across one straight pass of a nozzle perpendicular to the canopy.
+
+    The nozzle moves at ``speed`` [m/s] at ``nozzle.spray_distance`` from the canopy with the
+    pump fully on; ``z`` [m] (any shape) is the distance from the pass's centre line. This is the
+    line integral of the footprint along the pass divided by the speed (Gauss-Legendre), an
+    independent cross-check of the grid integration and the basis of
+    :func:`spray_width_for_overlap`.
+    """
+    radius = footprint_radius(nozzle)
+    return (
+        nozzle.flow_l_per_s / (speed * radius) * _unit_pass_profile(nozzle, np.asarray(z) / radius)
+    )
+
+
+def _unit_pass_profile(nozzle: NozzleConfig, zeta: ArrayLike) -> FloatArray:
+    """Pass profile for unit flow, speed and radius at ``zeta = z / R``; integrates to 1."""
+    zs = np.abs(np.asarray(zeta, dtype=float))
+    half = np.sqrt(np.clip(1.0 - zs**2, 0.0, None))  # half chord of the unit disc
+    xi = 0.5 * half[..., None] * (_GL_NODES + 1.0)
+    u = np.sqrt(xi**2 + zs[..., None] ** 2)
+    chord = half * (nozzle.profile_weight(u) @ _GL_WEIGHTS)  # = 2 * integral_0^half p dxi
+    return np.where(zs < 1.0, chord / (math.pi * nozzle.profile_norm), 0.0)
+
+
+@functools.lru_cache(maxsize=64)
+def _profile_table(nozzle: NozzleConfig) -> tuple[FloatArray, FloatArray]:
+    zeta = np.linspace(-1.0, 1.0, 4001)
+    return zeta, _unit_pass_profile(nozzle, zeta)
+
+
+def stroke_cv(nozzle: NozzleConfig, *, spray_width: float) -> float:
+    """Coefficient of variation [-] of the dose summed over parallel passes ``spray_width`` [m]
+    apart (an endless lawnmower of perpendicular passes at ``nozzle.spray_distance``).
+
+    Evaluated over one period of the summed pass profile (:func:`pass_profile`).
+    """
+    radius = footprint_radius(nozzle)
+    omega = float(spray_width) / radius
+    require(omega > 0 and math.isfinite(omega), "spray_width", spray_width, "must be > 0 [m]")
+    zeta_tab, prof_tab = _profile_table(nozzle)
+    zeta = (np.arange(400) + 0.5) * (omega / 400)
+    k = np.arange(-math.ceil(1.0 / omega) - 1, math.ceil(1.0 / omega) + 2)
+    summed = np.interp(zeta[:, None] + k[None, :] * omega, zeta_tab, prof_tab, 0.0, 0.0).sum(1)
+    return float(np.std(summed) / np.mean(summed))
+
+
+def spray_width_for_overlap(
+    nozzle: NozzleConfig, *, overlap: float | None = None, max_cv: float = 0.05
+) -> float:
+    """[m] stroke spacing (the reference's spray width) for this nozzle and profile.
+
+    With ``overlap`` (a share of the footprint width in ``[0, 1)``) the spacing is
+    ``(1 - overlap) * 2 * footprint_radius(nozzle)``. Without it the spacing is the widest one for
+    which the summed dose of neighbouring perpendicular passes has a coefficient of variation of
+    at most ``max_cv`` (default 5 %) at that spacing and at every narrower one, so a tracking error
+    that narrows the strokes does not make the dose uneven (see :func:`stroke_cv`).
+    """
+    width = 2.0 * footprint_radius(nozzle)
+    if overlap is not None:
+        require(0.0 <= overlap < 1.0, "overlap", overlap, "must be in [0, 1)")
+        return (1.0 - overlap) * width
+    require(0.0 < max_cv < 1.0, "max_cv", max_cv, "must be in (0, 1)")
+    best = 0.0
+    for omega in np.arange(0.02, 2.0 + 1e-9, 0.005):
+        if stroke_cv(nozzle, spray_width=omega * width / 2.0) > max_cv:
+            break
+        best = omega * width / 2.0
+    require(best > 0.0, "max_cv", max_cv, "no stroke spacing reaches this uniformity")
+    return best
