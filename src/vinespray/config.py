@@ -1,0 +1,108 @@
+"""The whole run's settings in one frozen tree, loaded from one YAML file.
+
+Every section is the settings dataclass of its layer; unknown keys are rejected and errors name
+the dotted field, e.g. ``mpc.horizon = 0: must be >= 1``. ``vinespray config --print-defaults``
+prints the defaults as YAML.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from vinespray.control.config import TaskSpaceConfig
+from vinespray.controller.config import ControllerConfig
+from vinespray.errors import ConfigError
+from vinespray.mpc.config import MPCConfig
+from vinespray.reference.config import ReferenceConfig
+from vinespray.robot.config import RobotConfig
+from vinespray.schema import from_mapping, to_mapping
+from vinespray.sim.config import SimConfig
+from vinespray.spray.deposition import DepositionConfig
+from vinespray.spray.nozzle import NozzleConfig
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Settings of one run: robot, reference, MPC, task-space control, controller, simulation,
+    nozzle and deposition."""
+
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+    tsc: TaskSpaceConfig = field(default_factory=TaskSpaceConfig)
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    sim: SimConfig = field(default_factory=SimConfig)
+    nozzle: NozzleConfig = field(default_factory=NozzleConfig)
+    deposition: DepositionConfig = field(default_factory=DepositionConfig)
+
+    def replace(self, **sections: Any) -> RunConfig:
+        """A copy with whole sections replaced."""
+        return dataclasses.replace(self, **sections)
+
+
+def paper_config() -> RunConfig:
+    """The paper's set-up: its MPC weights and gains, MPC and task-space control both at 10 Hz
+    with one Jacobian per MPC step, no position feedback between MPC steps."""
+    return RunConfig(controller=ControllerConfig(control_rate=10.0, plan_feedback=0.0))
+
+
+PRESETS = {"default": RunConfig, "paper": paper_config}
+
+
+def load_config(path: str | Path) -> RunConfig:
+    """Read a YAML run configuration; missing sections and fields take their defaults.
+
+    An optional top-level ``preset: paper`` starts from a named preset instead of the defaults.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{source}: cannot read: {exc}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML: {' '.join(str(exc).split())}") from None
+    try:
+        return config_from_mapping(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+
+
+def config_from_mapping(data: Any) -> RunConfig:
+    """Build a :class:`RunConfig` from parsed YAML (a mapping of sections, or nothing)."""
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"expected a mapping of sections, got {type(data).__name__}")
+    data = dict(data)
+    preset = data.pop("preset", "default")
+    if preset not in PRESETS:
+        raise ConfigError(f"preset = {preset!r}: expected one of {', '.join(PRESETS)}")
+    base = to_mapping(PRESETS[preset]())
+    for key, section in data.items():
+        if isinstance(section, dict) and isinstance(base.get(key), dict):
+            base[key] = _merge(base[key], section)
+        else:
+            base[key] = section
+    return from_mapping(RunConfig, base)
+
+
+def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in update.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def config_to_yaml(config: RunConfig) -> str:
+    """The configuration as YAML text that :func:`load_config` reads back."""
+    return yaml.safe_dump(to_mapping(config), sort_keys=False, default_flow_style=None)

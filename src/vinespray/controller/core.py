@@ -1,0 +1,369 @@
+"""The spray controller: one object, one method per control step (paper Figure 3).
+
+``cmd = controller.step(feedback, now=t)`` runs at the task-space control rate. Every
+``MPCConfig.dt`` it re-plans the base and arm with the task-space MPC from the measured state; in
+between, the arm follows the plan's velocity profile through the task-space QP and the base takes
+the plan's velocity. The simulator, the ROS node and the tests all drive this same object.
+
+Frames: *world* (x along the row, z up, ground level), *vehicle* (the base frame L_B, moving along
+world x by ``p_base``), *arm base* (Kinova's base frame, fixed on the vehicle at the mount offset,
+axes parallel to the world's). The MPC state is
+``x = [p_Bx, p_Ax, p_Sz, v_Bx, v_Ax, v_Sz]`` with ``p_Ax`` the spray frame's x in the vehicle frame
+and ``p_Sz`` its height above the ground.
+"""
+
+from __future__ import annotations
+
+import bisect
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vinespray.controller.config import ControllerConfig
+from vinespray.controller.safety import FeedbackMonitor, ramp_toward_zero
+from vinespray.controller.types import Command, Feedback, FloatArray, Status
+from vinespray.errors import SolverError
+from vinespray.row.model import Row
+
+log = logging.getLogger(__name__)
+
+
+class _BandLookup:
+    """Fast scalar test of a point against the foliage band (called every control step)."""
+
+    def __init__(self, row: Row) -> None:
+        self._starts = [s.start for s in row.segments]
+        self._segments = [
+            (s.end, s.x.tolist(), s.lower.tolist(), s.upper.tolist()) for s in row.segments
+        ]
+
+    def contains(self, x: float, z: float) -> bool:
+        i = bisect.bisect_right(self._starts, x) - 1
+        if i < 0:
+            return False
+        end, xs, lo, up = self._segments[i]
+        if x > end:
+            return False
+        j = min(max(bisect.bisect_right(xs, x) - 1, 0), len(xs) - 2)
+        f = (x - xs[j]) / (xs[j + 1] - xs[j])
+        return lo[j] + f * (lo[j + 1] - lo[j]) <= z <= up[j] + f * (up[j + 1] - up[j])
+
+
+@dataclass
+class StepInfo:
+    """Diagnostics of the last control step, for logging and evaluation (overwritten each step)."""
+
+    tau: float = 0.0  # [s] reference time (advances only while running)
+    p_world_spray: FloatArray = field(default_factory=lambda: np.zeros(3))  # measured [m]
+    roll: float = 0.0  # [rad] measured roll of the spray frame
+    p_star: FloatArray = field(default_factory=lambda: np.zeros(2))  # planned [p_Sx, p_Sz] now
+    y_ref: FloatArray = field(default_factory=lambda: np.zeros(2))  # reference [p_Sx, p_Sz] now
+    p_base_plan: float = 0.0  # [m] planned base position now
+    p_arm_x_plan: float = 0.0  # [m] planned arm x offset now
+    mpc_solved: bool = False  # an MPC solve ran in this step
+    mpc_time_s: float = 0.0  # [s] wall time of that solve
+    mpc_slack: float = 0.0  # largest softened state-bound violation of that solve
+    tsc_time_s: float = 0.0  # [s] wall time of the task-space step
+    manipulability: float = 0.0
+
+
+class SprayController:
+    """MPC + task-space control + safety: feedback in, command out, with a status.
+
+    Parameters (keyword-only) are the parts it drives: ``reference`` (a
+    :class:`~vinespray.reference.LawnmowerReference`), ``row``, ``mpc`` (a
+    :class:`~vinespray.mpc.TaskSpaceMPC`), ``tsc`` (a
+    :class:`~vinespray.control.TaskSpaceController`), the arm-base offset on the vehicle
+    ``mount_offset`` [m] (3,) and the canopy plane's world ``canopy_y`` [m].
+    """
+
+    def __init__(
+        self,
+        *,
+        reference: object,
+        row: Row,
+        mpc: object,
+        tsc: object,
+        mount_offset: tuple[float, float, float],
+        canopy_y: float,
+        config: ControllerConfig | None = None,
+    ) -> None:
+        self.config = config or ControllerConfig()
+        self.reference = reference
+        self.row = row
+        self.mpc = mpc
+        self.tsc = tsc
+        self.arm = tsc.arm  # type: ignore[attr-defined]
+        mpc_cfg = mpc.cfg  # type: ignore[attr-defined]
+        self._T = float(mpc_cfg.dt)
+        self._N = int(mpc_cfg.horizon)
+        self._v_base_max = float(min(-mpc_cfg.x_min[3], mpc_cfg.x_max[3]))
+        self._a_base_max = float(min(-mpc_cfg.u_min[0], mpc_cfg.u_max[0]))
+        self._mount = np.asarray(mount_offset, dtype=float)
+        self._p_sy_arm = float(canopy_y - self._mount[1])  # desired spray y, arm-base frame
+        self._band = _BandLookup(row)
+        safety = self.config.safety
+        self._monitor = FeedbackMonitor(
+            safety, q_min=self.arm.q_min, q_max=self.arm.q_max, v_base_max=self._v_base_max
+        )
+        self._qdot_max = np.asarray(self.arm.qdot_max, dtype=float)
+        self._dt = self.config.control_dt
+        self.info = StepInfo()
+        # state
+        self.status = Status.RUNNING
+        self.reason = ""
+        self._latched = ""  # a fault that needs an explicit resume() (stop request, ...)
+        self._fault_at = -math.inf  # [s] controller time of the last transient fault
+        self._tau = 0.0
+        self._last_now: float | None = None
+        self._plan_tau = 0.0
+        self._plan_x: FloatArray | None = None
+        self._plan_u: FloatArray | None = None
+        self._next_mpc = 0.0
+        self._mpc_failures = 0
+        self._v_base_cmd = 0.0
+        self._v_task_cmd = np.zeros(2)  # commanded arm task velocity [v_Ax, v_Sz] [m/s]
+        self._qdot_cmd = np.zeros(7)
+        self._prev_fb: Feedback | None = None
+        self._duration = float(reference.duration)  # type: ignore[attr-defined]
+
+    # ------------------------------------------------------------------ public interface
+    @property
+    def done(self) -> bool:
+        """True once the row is finished and the robot is at rest."""
+        return self.status is Status.FINISHED and self._at_rest()
+
+    @property
+    def tau(self) -> float:
+        """[s] reference time: how far along the lawnmower reference the controller is."""
+        return self._tau
+
+    def request_stop(self, reason: str = "stop requested") -> None:
+        """Stop safely and stay stopped until :meth:`resume` is called."""
+        self._latched = reason
+        self._begin_stop(reason)
+
+    def resume(self) -> None:
+        """Clear a latched stop; the controller resumes once the feedback is good."""
+        self._latched = ""
+
+    def step(self, feedback: Feedback | None, *, now: float) -> Command:
+        """One control step at controller time ``now`` [s] with the latest ``feedback``.
+
+        ``feedback`` may be ``None`` or the same as last time (no new measurement): the last fresh
+        one is used until it is older than the feedback time-out, then the controller stops.
+        """
+        dt = self._dt if self._last_now is None else max(now - self._last_now, 0.0)
+        self._last_now = now
+        info = self.info
+        info.mpc_solved = False
+        previous_fresh = self._monitor.last_fresh
+        fault = self._monitor.check(feedback, now, self._qdot_cmd)
+        fb = self._monitor.last_fresh
+        if fault:
+            self._fault_at = now
+            self._begin_stop(fault)
+        elif fb is not None and fb is not previous_fresh and self.status is not Status.FINISHED:
+            if self._monitor.odometry_jumped(fb, previous_fresh):
+                jump = fb.p_base - previous_fresh.p_base  # type: ignore[union-attr]
+                self._set_degraded(f"odometry jumped by {jump:+.3f} m; re-planning from it")
+                self._next_mpc = self._tau  # re-plan at once from the new position
+        if fb is None:  # nothing measured yet: hold still
+            return self._finish_command(now, 0.0, np.zeros(7), pump=False)
+
+        self._measure(fb)
+        if self.status in (Status.STOPPING, Status.STOPPED):
+            if self._may_resume(now, fault):
+                self._resume_running()
+            else:
+                return self._stopping_command(now, dt)
+        if self.status is Status.FINISHED:
+            return self._stopping_command(now, dt)
+
+        self._tau += dt
+        if self._tau >= self._duration + self.config.tail:
+            self.status, self.reason = Status.FINISHED, ""
+            return self._stopping_command(now, dt)
+        if self._tau >= self._next_mpc - 1e-9 or self._plan_x is None:
+            self._replan(fb, now)
+            if self.status is Status.STOPPING:
+                return self._stopping_command(now, dt)
+        return self._track(fb, now, dt)
+
+    # ------------------------------------------------------------------ internals
+    def _measure(self, fb: Feedback) -> None:
+        """Spray frame position [m] in the world and the MPC's measured positions."""
+        self._p_arm_spray = self.arm.spray_position(fb.q)
+        self._roll = float(self.arm.roll(fb.q))
+        p = self.info.p_world_spray
+        p[0] = fb.p_base + self._mount[0] + self._p_arm_spray[0]
+        p[1] = self._mount[1] + self._p_arm_spray[1]
+        p[2] = self._mount[2] + self._p_arm_spray[2]
+        self.info.roll = self._roll
+
+    def _replan(self, fb: Feedback, now: float) -> None:
+        p = self.info.p_world_spray
+        x0 = np.array(
+            [
+                fb.p_base,
+                p[0] - fb.p_base,
+                p[2],
+                self._v_base_cmd,
+                self._v_task_cmd[0],
+                self._v_task_cmd[1],
+            ]
+        )
+        y_ref = self.reference.window(self._tau, self._N, self._T)  # type: ignore[attr-defined]
+        t0 = time.perf_counter()
+        try:
+            sol = self.mpc.solve(x0, y_ref)  # type: ignore[attr-defined]
+            ok = bool(sol.found)
+        except Exception as exc:  # a failed solve must never stop the loop uncontrolled
+            log.warning("MPC solve raised %s", exc)
+            sol, ok = None, False
+        elapsed = time.perf_counter() - t0
+        self.info.mpc_solved, self.info.mpc_time_s = True, elapsed
+        self._next_mpc += self._T
+        if self._next_mpc <= self._tau:
+            self._next_mpc = self._tau + self._T
+        if ok and elapsed <= self._T:
+            self._plan_tau, self._plan_x, self._plan_u = self._tau, sol.x, sol.u
+            self.info.mpc_slack = float(getattr(sol, "slack_max", 0.0))
+            self._mpc_failures = 0
+            if self.status is Status.DEGRADED and self.reason.startswith("MPC"):
+                self.status, self.reason = Status.RUNNING, ""
+            return
+        self._mpc_failures += 1
+        why = "took longer than its step" if ok else f"failed ({getattr(sol, 'status', 'error')})"
+        limit = self.config.safety.mpc_fallback_steps
+        if self._plan_x is None or self._mpc_failures > limit:
+            self._latched = f"MPC {why} {self._mpc_failures} times in a row"
+            self._begin_stop(self._latched)
+        else:
+            self._set_degraded(
+                f"MPC {why}; following the previous plan ({self._mpc_failures}/{limit})"
+            )
+
+    def _plan_at(self, s: float) -> tuple[FloatArray, FloatArray] | None:
+        """Planned positions and velocities (3,) each, ``s`` [s] after the plan's start."""
+        assert self._plan_x is not None and self._plan_u is not None
+        k = int(s // self._T)
+        if k >= self._N:
+            return None
+        if k < 0:
+            k, s_k = 0, 0.0
+        else:
+            s_k = s - k * self._T
+        xk = self._plan_x[k]
+        uk = self._plan_u[k]
+        v = xk[3:6] + uk * s_k
+        pos = xk[0:3] + xk[3:6] * s_k + 0.5 * uk * (s_k * s_k)
+        return pos, v
+
+    def _track(self, fb: Feedback, now: float, dt: float) -> Command:
+        s_now = self._tau - self._plan_tau
+        planned = self._plan_at(s_now)
+        ahead = self._plan_at(s_now + 0.5 * self._dt)  # mid-step velocity: exact for a ramp
+        if planned is None or ahead is None:
+            self._latched = "MPC plan ran out"
+            self._begin_stop(self._latched)
+            return self._stopping_command(now, dt)
+        pos, _ = planned
+        _, v_mid = ahead
+        info = self.info
+        p = info.p_world_spray
+        info.p_base_plan, info.p_arm_x_plan = float(pos[0]), float(pos[1])
+        info.p_star[0], info.p_star[1] = pos[0] + pos[1], pos[2]
+        info.y_ref[:] = self.reference.position(self._tau)  # type: ignore[attr-defined]
+        k_fb = self.config.plan_feedback
+        v_ax = v_mid[1] + k_fb * (info.p_star[0] - p[0])
+        v_sz = v_mid[2] + k_fb * (info.p_star[1] - p[2])
+        t0 = time.perf_counter()
+        try:
+            res = self.tsc.track(  # type: ignore[attr-defined]
+                fb.q, v_ax, v_sz, y_desired=self._p_sy_arm, dt=self._dt
+            )
+        except SolverError as exc:
+            self._latched = f"task-space QP failed: {exc}"
+            self._begin_stop(self._latched)
+            return self._stopping_command(now, dt)
+        info.tsc_time_s = time.perf_counter() - t0
+        info.manipulability = res.manipulability
+        qdot = res.qdot
+        self._v_task_cmd[0], self._v_task_cmd[1] = v_mid[1], v_mid[2]
+        v_base = float(v_mid[0])
+        lead = self.config.pump_lead
+        pump = self._band.contains(p[0] + lead * (v_base + v_ax), p[2] + lead * v_sz)
+        return self._finish_command(now, v_base, qdot, pump=pump)
+
+    def _finish_command(
+        self, now: float, v_base: float, qdot: FloatArray, *, pump: bool
+    ) -> Command:
+        """Guard the command: finite, within velocity limits, base within its acceleration."""
+        if not (math.isfinite(v_base) and np.isfinite(qdot).all()):
+            self._latched = "computed a non-finite command"
+            self._begin_stop(self._latched)
+            v_base, qdot, pump = self._v_base_cmd, self._qdot_cmd, False
+            v_base = v_base if math.isfinite(v_base) else 0.0
+            qdot = np.where(np.isfinite(qdot), qdot, 0.0)
+        dv = self._a_base_max * self._dt
+        v_base = min(
+            max(v_base, self._v_base_cmd - dv, -self._v_base_max),
+            self._v_base_cmd + dv,
+            self._v_base_max,
+        )
+        qdot = np.clip(qdot, -self._qdot_max, self._qdot_max)
+        self._v_base_cmd = v_base
+        self._qdot_cmd = qdot
+        return Command(
+            t=now,
+            v_base=v_base,
+            qdot=qdot.copy(),
+            pump=pump,
+            status=self.status,
+            reason=self.reason,
+        )
+
+    def _stopping_command(self, now: float, dt: float) -> Command:
+        step = max(dt, self._dt)
+        v_base = float(ramp_toward_zero(np.array(self._v_base_cmd), self._a_base_max * step))
+        qdot = ramp_toward_zero(self._qdot_cmd, self.config.safety.joint_accel_max * step)
+        self._v_task_cmd[:] = 0.0
+        if self.status is Status.STOPPING and v_base == 0.0 and not qdot.any():
+            self.status = Status.STOPPED
+            log.info("stopped: %s", self.reason)
+        return self._finish_command(now, v_base, qdot, pump=False)
+
+    def _at_rest(self) -> bool:
+        return self._v_base_cmd == 0.0 and not self._qdot_cmd.any()
+
+    def _begin_stop(self, reason: str) -> None:
+        if self.status in (Status.RUNNING, Status.DEGRADED):
+            log.warning("safe stop: %s", reason)
+            self.status = Status.STOPPING
+        if self.status is not Status.FINISHED:
+            self.reason = reason
+
+    def _set_degraded(self, reason: str) -> None:
+        if self.status in (Status.RUNNING, Status.DEGRADED):
+            if self.reason != reason:
+                log.warning("degraded: %s", reason)
+            self.status, self.reason = Status.DEGRADED, reason
+
+    def _may_resume(self, now: float, fault: str) -> bool:
+        return (
+            self.status is Status.STOPPED
+            and not fault
+            and not self._latched
+            and now - self._fault_at >= self.config.safety.resume_after
+        )
+
+    def _resume_running(self) -> None:
+        log.info("resuming after: %s", self.reason)
+        self.status, self.reason = Status.RUNNING, ""
+        self._plan_x = None  # re-plan from rest at once
+        self._next_mpc = self._tau
+        self._mpc_failures = 0

@@ -1,0 +1,132 @@
+"""Safety checks on feedback and commands, and the safe-stop ramp.
+
+The controller calls :meth:`FeedbackMonitor.check` on every feedback before using it and
+:class:`CommandGuard` on every command before sending it. Each returns a reason (a one-line
+string) when something is wrong, so the status always says why the controller stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vinespray.controller.types import Feedback, FloatArray
+from vinespray.schema import require
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    """Limits and time-outs of the safety layer."""
+
+    feedback_timeout: float = 0.1  # [s] feedback older than this is stale: safe stop
+    joint_limit_tolerance: float = 0.02  # [rad] a measured joint this far past a limit: safe stop
+    odometry_jump: float = 0.05  # [m] base position change beyond v_max*dt + this: implausible
+    frozen_encoder_ticks: int = 20  # identical joint readings while commanding motion: frozen
+    frozen_encoder_qdot: float = 0.02  # [rad/s] command above which the joints must move
+    mpc_fallback_steps: int = 5  # consecutive MPC failures run on the previous plan, then stop
+    joint_accel_max: float = 5.0  # [rad/s^2] joint deceleration during a safe stop
+    resume_after: float = 0.5  # [s] of good feedback before a stopped controller resumes
+
+    def __post_init__(self) -> None:
+        for name in ("feedback_timeout", "joint_accel_max", "odometry_jump"):
+            value = getattr(self, name)
+            require(math.isfinite(value) and value > 0, name, value, "must be > 0 and finite")
+        require(
+            self.joint_limit_tolerance >= 0,
+            "joint_limit_tolerance",
+            self.joint_limit_tolerance,
+            "must be >= 0",
+        )
+        require(
+            self.frozen_encoder_ticks >= 2,
+            "frozen_encoder_ticks",
+            self.frozen_encoder_ticks,
+            "must be >= 2",
+        )
+        require(
+            self.frozen_encoder_qdot > 0,
+            "frozen_encoder_qdot",
+            self.frozen_encoder_qdot,
+            "must be > 0",
+        )
+        require(
+            self.mpc_fallback_steps >= 0,
+            "mpc_fallback_steps",
+            self.mpc_fallback_steps,
+            "must be >= 0",
+        )
+        require(self.resume_after >= 0, "resume_after", self.resume_after, "must be >= 0")
+
+
+class FeedbackMonitor:
+    """Decides whether a feedback may be used: fresh, finite, within joint limits, plausible."""
+
+    def __init__(
+        self,
+        config: SafetyConfig,
+        *,
+        q_min: FloatArray,
+        q_max: FloatArray,
+        v_base_max: float,
+    ) -> None:
+        self.config = config
+        self._q_lo = np.asarray(q_min, dtype=float) - config.joint_limit_tolerance
+        self._q_hi = np.asarray(q_max, dtype=float) + config.joint_limit_tolerance
+        self._v_base_max = float(v_base_max)
+        self.last_fresh: Feedback | None = None
+        self._same_q_ticks = 0
+
+    def is_new(self, fb: Feedback | None) -> bool:
+        """True if ``fb`` is newer than the last fresh feedback (late or repeated ones are not)."""
+        return fb is not None and (self.last_fresh is None or fb.t > self.last_fresh.t)
+
+    def check(self, fb: Feedback | None, now: float, qdot_commanded: FloatArray) -> str:
+        """Return ``""`` if ``fb`` is good to use at time ``now`` [s], else the reason."""
+        if fb is None or not self.is_new(fb):
+            last = self.last_fresh
+            if last is None:
+                return "no feedback received yet"
+            age = now - last.t
+            if age > self.config.feedback_timeout:
+                timeout = self.config.feedback_timeout
+                return f"stale feedback: last fresh one is {age:.3f} s old (timeout {timeout} s)"
+            return ""  # keep using the last fresh feedback until the time-out
+        values = (fb.t, fb.p_base, fb.v_base)
+        if not (all(math.isfinite(v) for v in values) and np.isfinite(fb.q).all()):
+            return "feedback contains NaN or infinite values"
+        if fb.q.shape != self._q_lo.shape:
+            return f"feedback has {fb.q.size} joint positions, expected {self._q_lo.size}"
+        age = now - fb.t
+        if age > self.config.feedback_timeout:
+            return f"stale feedback: {age:.3f} s old (timeout {self.config.feedback_timeout} s)"
+        outside = (fb.q < self._q_lo) | (fb.q > self._q_hi)
+        if outside.any():
+            j = int(np.argmax(outside))
+            return f"joint {j + 1} at {fb.q[j]:.4f} rad is outside its limits"
+        last = self.last_fresh
+        if last is not None:
+            if (
+                np.array_equal(fb.q, last.q)
+                and np.abs(qdot_commanded).max() > self.config.frozen_encoder_qdot
+            ):
+                self._same_q_ticks += 1
+                if self._same_q_ticks >= self.config.frozen_encoder_ticks:
+                    return f"joint encoders frozen for {self._same_q_ticks} readings while moving"
+            else:
+                self._same_q_ticks = 0
+        self.last_fresh = fb
+        return ""
+
+    def odometry_jumped(self, fb: Feedback, previous: Feedback | None) -> bool:
+        """True if the base moved further between two feedbacks than it physically can."""
+        if previous is None:
+            return False
+        dt = max(fb.t - previous.t, 0.0)
+        return abs(fb.p_base - previous.p_base) > self._v_base_max * dt + self.config.odometry_jump
+
+
+def ramp_toward_zero(value: FloatArray, max_step: FloatArray | float) -> FloatArray:
+    """Each element of ``value`` moved toward 0 by at most ``max_step`` (same units)."""
+    return np.sign(value) * np.maximum(np.abs(value) - max_step, 0.0)
