@@ -1,0 +1,188 @@
+"""The numbers that judge a run, as written to ``metrics.json``.
+
+Tracking is evaluated while the controller runs the row (reference time within the reference,
+status running or degraded), on the spray position measured as the controller sees it (encoders
++ odometry, as in the paper's Table 2):
+
+- ``vs_optimal``: against ``p_S*``, the MPC's own plan from the measured state (paper 3.2), and
+  in y against the canopy plane;
+- ``vs_reference``: against the lawnmower reference.
+
+``tallest_foliage_mean`` is the mean base speed while the spray frame is over foliage whose band
+height (upper - lower boundary) is in the tallest 20 % of the row's foliage length.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vinespray.controller.types import FloatArray, Status
+from vinespray.robot.model import Q_MAX, Q_MIN, QDOT_MAX
+from vinespray.sim.loop import STATUS_CODES, SimRun
+
+_RUNNING = (STATUS_CODES[Status.RUNNING], STATUS_CODES[Status.DEGRADED])
+BoolArray = NDArray[np.bool_]
+TALLEST_SHARE = 0.2  # the tallest 20 % of the foliage length
+
+
+def _stats(values: FloatArray) -> dict[str, float]:
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return {"mean": 0.0, "median": 0.0, "p99": 0.0, "max": 0.0}
+    return {
+        "mean": float(v.mean()),
+        "median": float(np.median(v)),
+        "p99": float(np.percentile(v, 99)),
+        "max": float(v.max()),
+    }
+
+
+def _errors_mm(err: FloatArray) -> dict[str, dict[str, float]]:
+    """err (K, 3) [m] -> RMS and max of x, y, z and the total, [mm]."""
+    if err.shape[0] == 0:
+        zero = {"total": 0.0, "x": 0.0, "y": 0.0, "z": 0.0}
+        return {"rms": dict(zero), "max": dict(zero)}
+    e = 1e3 * err
+    total = np.sqrt((e**2).sum(axis=1))
+    rms = np.sqrt((e**2).mean(axis=0))
+    mx = np.abs(e).max(axis=0)
+    return {
+        "rms": {
+            "total": float(np.sqrt((total**2).mean())),
+            "x": float(rms[0]),
+            "y": float(rms[1]),
+            "z": float(rms[2]),
+        },
+        "max": {
+            "total": float(total.max()),
+            "x": float(mx[0]),
+            "y": float(mx[1]),
+            "z": float(mx[2]),
+        },
+    }
+
+
+def tracking_mask(run: SimRun) -> BoolArray:
+    """(K,) bool: the samples on which tracking is evaluated (running, within the reference)."""
+    c = run.columns
+    status = c["status"]
+    tau = c["tau"]
+    return np.isin(status, _RUNNING) & (tau > 0.0) & (tau <= run.reference.duration)
+
+
+def tracking_errors(run: SimRun) -> tuple[FloatArray, FloatArray, BoolArray]:
+    """Errors (K, 3) [m] of the measured spray frame against p_S* and against the reference,
+    and the evaluation mask (K,)."""
+    c = run.columns
+    mask = tracking_mask(run)
+    p = c["p_spray_meas"]
+    y_d = run.config.robot.canopy_y
+    e_opt = np.column_stack(
+        (p[:, 0] - c["p_star"][:, 0], p[:, 1] - y_d, p[:, 2] - c["p_star"][:, 1])
+    )
+    e_ref = np.column_stack((p[:, 0] - c["y_ref"][:, 0], p[:, 1] - y_d, p[:, 2] - c["y_ref"][:, 1]))
+    return e_opt, e_ref, mask
+
+
+def tall_foliage_threshold(run: SimRun, *, share: float = TALLEST_SHARE) -> float:
+    """[m] band height above which foliage counts as the tallest ``share`` of the row."""
+    xs = np.concatenate(
+        [np.linspace(s.start, s.end, max(int(s.length / 0.005), 2)) for s in run.row.segments]
+    )
+    lower, upper = run.row.band(xs)
+    return float(np.quantile(upper - lower, 1.0 - share))
+
+
+def base_speed(run: SimRun) -> dict[str, float]:
+    """Base speed statistics [m/s] (see the module docstring)."""
+    c = run.columns
+    mask = tracking_mask(run)
+    v = c["v_base"]
+    x = c["p_spray"][:, 0]
+    lower, upper = run.row.band(x)
+    over = np.isfinite(lower)
+    in_gap = ~over & (x > run.row.start) & (x < run.row.end)
+    height = np.where(over, upper - lower, 0.0)
+    tall = over & (height >= tall_foliage_threshold(run) - 1e-12)
+
+    def mean(m: BoolArray) -> float:
+        sel = v[mask & m]
+        return float(sel.mean()) if sel.size else 0.0
+
+    return {
+        "mean": mean(np.ones(mask.shape, dtype=bool)),
+        "max": float(v[mask].max()) if mask.any() else 0.0,
+        "gaps_mean": mean(in_gap),
+        "foliage_mean": mean(over),
+        "tallest_foliage_mean": mean(tall),
+    }
+
+
+def limit_violations(run: SimRun) -> dict[str, int]:
+    """Samples where a command or the true joint state broke a limit (tolerance 1e-9)."""
+    c = run.columns
+    q = c["q"]
+    qdot = c["qdot_cmd"]
+    mpc = run.config.mpc
+    v_max = min(-mpc.x_min[3], mpc.x_max[3])
+    tol = 1e-9
+    return {
+        "joint_position_violations": int(((q < Q_MIN - tol) | (q > Q_MAX + tol)).any(axis=1).sum()),
+        "joint_velocity_violations": int((np.abs(qdot) > QDOT_MAX + tol).any(axis=1).sum()),
+        "base_velocity_violations": int((np.abs(c["v_base_cmd"]) > v_max + tol).sum()),
+    }
+
+
+def safety_summary(run: SimRun) -> dict[str, float]:
+    """How often the controller stopped or fell back, and the largest softened state bound."""
+    stops = sum(1 for _, status, _ in run.events if status == Status.STOPPING.value)
+    fallbacks = sum(
+        1
+        for _, status, reason in run.events
+        if status == Status.DEGRADED.value and reason.startswith("MPC")
+    )
+    slack = run.columns["mpc_slack"]
+    slack = slack[np.isfinite(slack)]
+    return {
+        "stops": stops,
+        "slack_max": float(slack.max()) if slack.size else 0.0,
+        "fallbacks": fallbacks,
+    }
+
+
+def run_metrics(run: SimRun, *, spray: dict[str, float] | None = None) -> dict[str, Any]:
+    """The ``metrics.json`` content of a run."""
+    c = run.columns
+    e_opt, e_ref, mask = tracking_errors(run)
+    running = np.isin(c["status"], _RUNNING)
+    t = c["t"]
+    out: dict[str, Any] = {
+        "row": {
+            "name": run.row.name,
+            "length_m": run.row.length,
+            "foliage_area_m2": run.row.foliage_area,
+        },
+        "duration_s": float(t[-1] - t[0]) if t.size else 0.0,
+        "finished": bool(run.finished),
+        "tracking_mm": {
+            "vs_optimal": _errors_mm(e_opt[mask]),
+            "vs_reference": _errors_mm(e_ref[mask]),
+        },
+        "base_speed_mps": base_speed(run),
+        "compute_ms": {
+            "mpc": _stats(c["mpc_ms"][c["mpc_solved"] > 0]),
+            "tsc": _stats(c["tsc_ms"][running]),
+        },
+        "realtime_factor": float(run.realtime_factor)
+        if math.isfinite(run.realtime_factor)
+        else 0.0,
+        "limits": limit_violations(run),
+        "safety": safety_summary(run),
+    }
+    if spray is not None:
+        out["spray"] = spray
+    return out

@@ -1,0 +1,178 @@
+"""Everything a run writes into its output directory, written atomically as a whole:
+
+``metrics.json``, ``trajectory.csv``, the figures (PNG) and ``report.md`` that puts them together.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+from vinespray.config import config_to_yaml
+from vinespray.io_util import atomic_directory
+from vinespray.report.figures import write_run_figures
+from vinespray.report.metrics import run_metrics
+from vinespray.report.trajectory import write_trajectory_csv
+from vinespray.sim.loop import SimRun
+from vinespray.spray import Deposit, deposit, spray_metrics
+
+log = logging.getLogger(__name__)
+
+
+def spray_deposit(run: SimRun) -> tuple[Deposit, dict[str, float]]:
+    """Deposit of the run from the simulated spray-frame pose and the pump, and its metrics."""
+    c = run.columns
+    cfg = run.config
+    dep = deposit(
+        c["t"],
+        c["p_spray"],
+        c["d_spray"],
+        c["pump"] > 0.5,
+        row=run.row,
+        canopy_y=cfg.robot.canopy_y,
+        nozzle=cfg.nozzle,
+        config=cfg.deposition,
+        reference_speed=cfg.reference.speed,
+    )
+    metrics = spray_metrics(
+        dep, reference_speed=cfg.reference.speed, spray_width=cfg.reference.spray_width
+    ).as_dict()
+    return dep, metrics
+
+
+def evaluate(run: SimRun) -> tuple[dict[str, Any], Deposit]:
+    """The run's metrics (including spray) and its deposit."""
+    dep, spray = spray_deposit(run)
+    return run_metrics(run, spray=spray), dep
+
+
+def _fmt(value: float, digits: int = 3) -> str:
+    return f"{value:.{digits}g}" if abs(value) < 1e4 else f"{value:.0f}"
+
+
+def _summary_rows(m: dict[str, Any]) -> list[tuple[str, str]]:
+    opt = m["tracking_mm"]["vs_optimal"]
+    ref = m["tracking_mm"]["vs_reference"]
+    speed = m["base_speed_mps"]
+    comp = m["compute_ms"]
+    rows = [
+        (
+            "row",
+            f"{m['row']['name'] or '-'}: {m['row']['length_m']:.2f} m, "
+            f"{m['row']['foliage_area_m2']:.2f} m² foliage",
+        ),
+        ("row time [s]", _fmt(m["duration_s"], 4)),
+        (
+            "tracking vs p_S* RMS / max [mm]",
+            f"{opt['rms']['total']:.2f} / {opt['max']['total']:.2f}",
+        ),
+        ("  x, y, z RMS [mm]", ", ".join(f"{opt['rms'][k]:.2f}" for k in "xyz")),
+        (
+            "tracking vs reference RMS / max [mm]",
+            f"{ref['rms']['total']:.1f} / {ref['max']['total']:.1f}",
+        ),
+        ("base speed mean / max [m/s]", f"{speed['mean']:.3f} / {speed['max']:.3f}"),
+        (
+            "base speed gaps / foliage / tallest 20 % [m/s]",
+            " / ".join(
+                f"{speed[k]:.3f}" for k in ("gaps_mean", "foliage_mean", "tallest_foliage_mean")
+            ),
+        ),
+        (
+            "MPC solve median / p99 / max [ms]",
+            f"{comp['mpc']['median']:.3f} / {comp['mpc']['p99']:.3f} / {comp['mpc']['max']:.3f}",
+        ),
+        (
+            "task-space QP median / p99 / max [ms]",
+            f"{comp['tsc']['median']:.3f} / {comp['tsc']['p99']:.3f} / {comp['tsc']['max']:.3f}",
+        ),
+        ("real-time factor", f"{m['realtime_factor']:.1f}x"),
+        (
+            "limit violations (joint pos / joint vel / base vel)",
+            " / ".join(str(v) for v in m["limits"].values()),
+        ),
+        (
+            "safety: stops / fallbacks / max slack",
+            f"{m['safety']['stops']} / {m['safety']['fallbacks']} / {m['safety']['slack_max']:.3g}",
+        ),
+    ]
+    if "spray" in m:
+        s = m["spray"]
+        rows += [
+            (
+                "coverage / waste / overdose",
+                f"{100 * s['coverage']:.1f} % / {100 * s['waste']:.1f} % / "
+                f"{100 * s['overdose']:.1f} %",
+            ),
+            (
+                "dose CV / liquid [L] / nominal dose [mL/m²]",
+                f"{s['uniformity_cv']:.3f} / {s['liquid_l']:.3f} / "
+                f"{1e3 * s['nominal_dose_l_per_m2']:.1f}",
+            ),
+        ]
+    return rows
+
+
+def _table(rows: list[tuple[str, str]], header: tuple[str, str] = ("", "")) -> str:
+    lines = [f"| {header[0]} | {header[1]} |", "|---|---|"]
+    lines += [f"| {k} | {v} |" for k, v in rows]
+    return "\n".join(lines)
+
+
+def _markdown(
+    m: dict[str, Any], figures: list[Path], *, paper: dict[str, Any] | None, title: str
+) -> str:
+    parts = [f"# {title}", "", _table(_summary_rows(m), ("metric", "value")), ""]
+    if paper is not None:
+        po, mo = paper["tracking_mm"]["vs_optimal"], m["tracking_mm"]["vs_optimal"]
+        parts += [
+            "## The paper's set-up beside this run",
+            "",
+            "The paper ran MPC and task-space control at 10 Hz with one Jacobian per MPC step "
+            "and no feedback between steps (preset `paper`). Same row, same plant:",
+            "",
+            "| | this run | paper set-up |",
+            "|---|---|---|",
+            f"| tracking vs p_S* RMS [mm] | {mo['rms']['total']:.2f} | {po['rms']['total']:.2f} |",
+            f"| tracking vs p_S* max [mm] | {mo['max']['total']:.2f} | {po['max']['total']:.2f} |",
+            f"| row time [s] | {m['duration_s']:.1f} | {paper['duration_s']:.1f} |",
+            "",
+        ]
+    parts += ["## Figures", ""]
+    parts += [f"![{f.stem}]({f.name})\n" for f in figures]
+    parts += [
+        "Data: `metrics.json`, `trajectory.csv` (columns in docs/trajectory.md), "
+        "`config.yaml` (the settings of this run).",
+        "",
+    ]
+    return "\n".join(parts)
+
+
+def write_run_report(
+    run: SimRun,
+    out_dir: str | Path,
+    *,
+    paper_run: SimRun | None = None,
+    title: str = "vinespray run",
+) -> dict[str, Any]:
+    """Evaluate ``run`` and write its directory (replacing ``out_dir`` only once complete)."""
+    metrics, dep = evaluate(run)
+    paper = run_metrics(paper_run) if paper_run is not None else None
+    if paper is not None:
+        metrics["paper_setup"] = {
+            "tracking_mm": paper["tracking_mm"],
+            "duration_s": paper["duration_s"],
+        }
+    with atomic_directory(out_dir) as tmp:
+        nominal = metrics["spray"]["nominal_dose_l_per_m2"]
+        figures = write_run_figures(run, tmp, dep=dep, nominal=nominal)
+        write_trajectory_csv(run.columns, tmp / "trajectory.csv")
+        (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
+        (tmp / "config.yaml").write_text(config_to_yaml(run.config), encoding="utf-8")
+        (tmp / "report.md").write_text(
+            _markdown(metrics, figures, paper=paper, title=title), encoding="utf-8"
+        )
+    log.info("wrote %s", out_dir)
+    return metrics
