@@ -13,10 +13,14 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from vinespray import __version__
 from vinespray.errors import VinesprayError
+
+if TYPE_CHECKING:
+    from vinespray.config import RunConfig
+    from vinespray.row.model import Row
 
 log = logging.getLogger("vinespray")
 
@@ -44,7 +48,7 @@ class Progress:
         if not self.enabled:
             return
         width = 30
-        done = int(round(width * fraction))
+        done = round(width * fraction)
         elapsed = time.perf_counter() - self._t0
         sys.stderr.write(
             f"\r{self.label} [{'#' * done}{'.' * (width - done)}] {100 * fraction:5.1f} % "
@@ -58,7 +62,7 @@ class Progress:
             sys.stderr.flush()
 
 
-def _load(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+def _load(args: argparse.Namespace) -> tuple[Row, RunConfig]:
     from vinespray.config import PRESETS, load_config
     from vinespray.row.io import load_row
 
