@@ -12,11 +12,10 @@ from vinespray.spray.deposition import (
     CanopyGrid,
     Deposit,
     DepositionConfig,
-    SprayInputError,
     deposit,
     foliage_fraction,
 )
-from vinespray.spray.flow import modulated_flow, nozzle_flow
+from vinespray.spray.flow import SprayInputError, modulated_flow, nozzle_flow
 from vinespray.spray.metrics import SprayMetrics, nominal_dose, spray_metrics
 from vinespray.spray.nozzle import (
     NozzleConfig,

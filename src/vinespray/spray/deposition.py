@@ -15,10 +15,12 @@ within ``max_throw`` (an ellipse), the cells' doses are rescaled so that they ho
 liquid sprayed (this removes the cell-sampling error at the footprint's edge, a few tenths of a
 percent at 1 cm); otherwise rays that miss the plane or land beyond ``max_throw`` are lost.
 
-Time: poses are linear between samples (directions renormalised), and each interval between
-samples and pump events is cut into sub-steps over which the footprint's bounding box moves at
-most ``substep_cells`` cells; each sub-step puts the exact liquid of its time span (pump delays
-and lag integrated in closed form, :mod:`vinespray.spray.flow`) at its mid-time pose.
+Time: poses are linear between samples (directions renormalised). The run is cut into
+sub-steps over which the footprint's bounding box moves at most ``substep_cells`` cells,
+whatever the sampling rate (one sub-step may span many samples, or one sample interval many
+sub-steps), with a cut at every pump event; each sub-step puts the exact liquid of its time span
+(pump delays and lag integrated in closed form, :mod:`vinespray.spray.flow`) at its mid-time
+pose.
 
 Cost: each sub-step only touches the cells of its footprint's bounding box, and sub-steps are
 evaluated in vectorised chunks.
@@ -33,13 +35,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vinespray.errors import VinesprayError
 from vinespray.row.model import Row
 from vinespray.schema import require
 from vinespray.spray.flow import (
     MAX_FLOW_SCALE,
     MIN_FLOW_SCALE,
     PumpSignal,
+    SprayInputError,
     modulated_flow,
     pump_signal,
 )
@@ -51,10 +53,6 @@ IntArray = NDArray[np.intp]
 log = logging.getLogger(__name__)
 
 _CHUNK_CELLS = 300_000  # cells evaluated per vectorised chunk (memory ~ a few tens of MB)
-
-
-class SprayInputError(VinesprayError, ValueError):
-    """A spray time series is malformed (the argument, the index and the value are named)."""
 
 
 def _finite(value: float) -> bool:
@@ -348,9 +346,70 @@ def _footprints(
     cut = np.where(ellipse[:, None], box, circle)
     cut[:, [0, 2]] = np.maximum(cut[:, [0, 2]], circle[:, [0, 2]])
     cut[:, [1, 3]] = np.minimum(cut[:, [1, 3]], circle[:, [1, 3]])
+    some = np.flatnonzero(partial)
+    if some.size:
+        sampled = _sampled_boxes(n_world[some], d[some], canopy_y, nozzle)
+        cut[some, 0::2] = np.maximum(cut[some, 0::2], sampled[:, 0::2])
+        cut[some, 1::2] = np.minimum(cut[some, 1::2], sampled[:, 1::2])
     kind = np.where(full, 1, np.where(partial, 2, 0)).astype(np.intp)
     out = np.where(full[:, None], box, np.where(partial[:, None], cut, np.nan))
     return kind, out
+
+
+_BOUNDARY_SAMPLES = 128
+
+
+def _sampled_boxes(
+    n_world: FloatArray, d: FloatArray, canopy_y: float, nozzle: NozzleConfig
+) -> FloatArray:
+    """Bounding boxes (S, 4) of partial footprints (cone, plane and throw ball), from samples of
+    their boundary: the cone's edge rays that land within the throw, and the throw circle's
+    points inside the cone; padded by the largest gap between neighbouring samples (an outer
+    bound, whole circle where no sample is kept)."""
+    c, s = math.cos(nozzle.half_angle_rad), math.sin(nozzle.half_angle_rad)
+    throw = nozzle.max_throw
+    h = canopy_y - n_world[:, 1]
+    phi = np.linspace(0.0, 2.0 * math.pi, _BOUNDARY_SAMPLES, endpoint=False)
+    helper = np.where(np.abs(d[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    e1 = np.cross(d, helper)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(d, e1)
+    ray = c * d[:, None, :] + s * (
+        np.cos(phi)[None, :, None] * e1[:, None, :] + np.sin(phi)[None, :, None] * e2[:, None, :]
+    )  # (S, M, 3) unit edge rays
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dist = h[:, None] / ray[:, :, 1]  # along each ray to the plane [m]
+    keep_ray = (dist > 0) & (dist <= throw)
+    hit = n_world[:, None, [0, 2]] + dist[:, :, None] * ray[:, :, [0, 2]]
+    r_throw = np.sqrt(np.clip(throw**2 - h**2, 0.0, None))
+    ring = n_world[:, None, [0, 2]] + r_throw[:, None, None] * np.stack(
+        [np.cos(phi), np.sin(phi)], axis=1
+    )
+    along = (ring - n_world[:, None, [0, 2]]) @ d[:, [0, 2], None]  # (S, M, 1)
+    keep_ring = along[..., 0] + (h * d[:, 1])[:, None] >= c * throw  # inside the cone
+    points = np.concatenate([hit, ring], axis=1)
+    keep = np.concatenate([keep_ray, keep_ring], axis=1)
+
+    def gaps(pts: FloatArray, ok: NDArray[np.bool_]) -> FloatArray:
+        step = np.linalg.norm(pts - np.roll(pts, -1, axis=1), axis=2)
+        both = ok & np.roll(ok, -1, axis=1)
+        return np.where(both, step, 0.0).max(axis=1)
+
+    pad = np.maximum(gaps(hit, keep_ray), 2.0 * math.pi * r_throw / _BOUNDARY_SAMPLES)
+    lo = np.where(keep[..., None], points, np.inf).min(axis=1) - pad[:, None]
+    hi = np.where(keep[..., None], points, -np.inf).max(axis=1) + pad[:, None]
+    box = np.stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]], axis=1)
+    none = ~keep.any(axis=1)
+    box[none] = np.stack(
+        [
+            n_world[none, 0] - r_throw[none],
+            n_world[none, 0] + r_throw[none],
+            n_world[none, 2] - r_throw[none],
+            n_world[none, 2] + r_throw[none],
+        ],
+        axis=1,
+    )
+    return box
 
 
 @dataclass(frozen=True, eq=False)
@@ -375,32 +434,41 @@ def _substeps_one(
     canopy_y: float,
     step: float,
 ) -> _Substeps:
-    """Sub-steps of one nozzle: ``p``, ``d`` (K, 3), flow scale (K,); ``step`` [m] of motion."""
+    """Sub-steps of one nozzle: ``p``, ``d`` (K, 3), flow scale (K,); ``step`` [m] of motion.
+
+    Sub-steps cut each wet pump piece where the footprint has moved ``step`` since the last cut
+    (many samples may fall in one sub-step, or one interval may hold many sub-steps).
+    """
     bounds = np.union1d(t, signal.times)
-    a, b = bounds[:-1], bounds[1:]
-    wet = signal.integral(a, b) > 0.0
-    a, b = a[wet], b[wet]
-    sd = nozzle.spray_distance
-    n_a, d_a = _pose(t, p, d, sd, a)
-    n_b, d_b = _pose(t, p, d, sd, b)
-    kind_a, box_a = _footprints(n_a, d_a, canopy_y, nozzle)
-    kind_b, box_b = _footprints(n_b, d_b, canopy_y, nozzle)
-    # ellipses: how far the bounding box moves; otherwise a bound from the nozzle's motion
-    fallback = np.abs(n_b - n_a)[:, [0, 2]].max(axis=1) + nozzle.max_throw * np.linalg.norm(
-        d_b - d_a, axis=1
+    n_at, d_at = _pose(t, p, d, nozzle.spray_distance, bounds)
+    kind, box = _footprints(n_at, d_at, canopy_y, nozzle)
+    # how far the footprint moves per interval: ellipses by their bounding box, otherwise a
+    # bound from the nozzle's motion and turn
+    both = (kind[:-1] == 1) & (kind[1:] == 1)
+    moved = np.abs(np.where(both[:, None], np.diff(box, axis=0), 0.0)).max(axis=1)
+    turned = np.abs(np.diff(n_at, axis=0))[:, [0, 2]].max(axis=1) + nozzle.max_throw * (
+        np.linalg.norm(np.diff(d_at, axis=0), axis=1)
     )
-    both = (kind_a == 1) & (kind_b == 1)
-    moved = np.abs(np.where(both[:, None], box_b - box_a, 0.0)).max(axis=1)
-    motion = np.where(both, moved, fallback)
-    count = np.maximum(1, np.ceil(motion / step)).astype(np.intp)
-    piece = np.repeat(np.arange(a.size), count)
+    motion = np.where(both, moved, turned)
+    # cumulative travel at the bounds, made strictly increasing so it maps back to time
+    ramp = (bounds - bounds[0]) / (bounds[-1] - bounds[0])
+    travel = np.concatenate([[0.0], np.cumsum(motion)]) + 1e-6 * step * ramp
+    edge = np.searchsorted(bounds, signal.times)  # pump pieces are forced cuts
+    wet = signal.integral(signal.times[:-1], signal.times[1:]) > 0.0
+    i0, i1 = edge[:-1][wet], edge[1:][wet]
+    first, total = travel[i0], travel[i1] - travel[i0]
+    count = np.maximum(1, np.ceil(total / step)).astype(np.intp)
+    piece = np.repeat(np.arange(i0.size), count)
     index = np.arange(piece.size) - np.repeat(np.cumsum(count) - count, count)
-    width = (b - a) / count
-    sa = a[piece] + index * width[piece]
-    sb = np.where(index == count[piece] - 1, b[piece], sa + width[piece])
+    frac_a = index / count[piece]
+    frac_b = (index + 1) / count[piece]
+    sa = np.interp(first[piece] + total[piece] * frac_a, travel, bounds)
+    sb = np.interp(first[piece] + total[piece] * frac_b, travel, bounds)
+    sa = np.where(index == 0, bounds[i0][piece], sa)
+    sb = np.where(index == count[piece] - 1, bounds[i1][piece], sb)
     mid = 0.5 * (sa + sb)
     volume = nozzle.flow_l_per_s * np.interp(mid, t, scale) * signal.integral(sa, sb)
-    n_world, d_mid = _pose(t, p, d, sd, mid)
+    n_world, d_mid = _pose(t, p, d, nozzle.spray_distance, mid)
     kind, box = _footprints(n_world, d_mid, canopy_y, nozzle)
     return _Substeps(n_world=n_world, d=d_mid, volume=volume, kind=kind, box=box)
 
@@ -499,6 +567,21 @@ def _accumulate(
             acc[cz, cx] += volume[tiny] / grid.cell_area
 
 
+def _chunks(width: IntArray, height: IntArray) -> list[slice]:
+    """Consecutive runs of sub-steps whose common window (widest x tallest) stays within
+    ``_CHUNK_CELLS`` cells per run (a single sub-step may exceed it)."""
+    out, start, wm, hm = [], 0, 0, 0
+    for i, (w, h) in enumerate(zip(width.tolist(), height.tolist(), strict=True)):
+        wm2, hm2 = max(wm, w), max(hm, h)
+        if i > start and (i - start + 1) * wm2 * hm2 > _CHUNK_CELLS:
+            out.append(slice(start, i))
+            start, wm2, hm2 = i, w, h
+        wm, hm = wm2, hm2
+    if width.size:
+        out.append(slice(start, width.size))
+    return out
+
+
 def deposit(
     t: ArrayLike,
     p_world_spray: ArrayLike,
@@ -570,25 +653,10 @@ def deposit(
     acc = np.zeros((grid.nz, grid.nx))
     active = np.flatnonzero(windows[2] > 0)
     cells = windows[2][active] * windows[3][active]
-    start = 0
-    while start < active.size:
-        stop, wm, hm = start, 0, 0
-        while stop < active.size:
-            wm2 = max(wm, int(windows[2][active[stop]]))
-            hm2 = max(hm, int(windows[3][active[stop]]))
-            if stop > start and (stop - start + 1) * wm2 * hm2 > _CHUNK_CELLS:
-                break
-            wm, hm, stop = wm2, hm2, stop + 1
+    for chunk in _chunks(windows[2][active], windows[3][active]):
         _accumulate(
-            acc,
-            sub,
-            active[start:stop],
-            windows,
-            grid=grid,
-            canopy_y=float(canopy_y),
-            nozzle=nozzle,
+            acc, sub, active[chunk], windows, grid=grid, canopy_y=float(canopy_y), nozzle=nozzle
         )
-        start = stop
     log.debug(
         "deposit: %d sub-steps (%d wet), %d cells evaluated",
         sub.volume.size,

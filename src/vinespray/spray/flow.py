@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vinespray.errors import VinesprayError
 from vinespray.spray.nozzle import NozzleConfig
 
 FloatArray = NDArray[np.float64]
@@ -28,6 +29,11 @@ sqrt(pressure)) would need 0.09x its pressure and lose its spray angle."""
 MAX_FLOW_SCALE = 1.5
 """Default upper clip: 1.5x flow is 2.25x pressure for a hydraulic nozzle, e.g. 5 -> 11 bar, the
 top of the usual operating range of hollow-cone orchard nozzles."""
+
+
+class SprayInputError(VinesprayError, ValueError):
+    """A spray time series is malformed (the argument, the index and the value are named)."""
+
 
 _LAG_TAIL = 30.0  # time constants after which a decaying flow is taken as zero (e^-30 ~ 1e-13)
 
@@ -71,9 +77,18 @@ class PumpSignal:
 
 
 def pump_signal(t: ArrayLike, pump_on: ArrayLike, *, nozzle: NozzleConfig) -> PumpSignal:
-    """The delayed, lagged pump state for commanded ``pump_on`` (K,) at times ``t`` (K,) [s]."""
+    """The delayed, lagged pump state for commanded ``pump_on`` (K,) at times ``t`` (K,) [s],
+    ``K >= 2``, ``t`` strictly increasing."""
     ts = np.asarray(t, dtype=float)
-    cmd = np.asarray(pump_on, dtype=bool)[:-1]
+    pump = np.asarray(pump_on, dtype=bool)
+    if ts.ndim != 1 or ts.size < 2 or pump.shape != ts.shape:
+        raise SprayInputError(
+            f"t, pump_on: shapes {ts.shape}, {pump.shape}, expected two (K,) arrays, K >= 2"
+        )
+    if not np.all(np.diff(ts) > 0):
+        k = int(np.flatnonzero(~(np.diff(ts) > 0))[0]) + 1
+        raise SprayInputError(f"t[{k}] = {ts[k]}: must be greater than t[{k - 1}] = {ts[k - 1]}")
+    cmd = pump[:-1]
     t0, t_end = float(ts[0]), float(ts[-1])
     prev = np.concatenate(([False], cmd[:-1]))
     rises = ts[:-1][cmd & ~prev]
@@ -146,9 +161,11 @@ def modulated_flow(
     ts = np.asarray(t, dtype=float)
     p = np.asarray(p_world_spray, dtype=float)
     if reference_speed <= 0 or not math.isfinite(reference_speed):
-        raise ValueError(f"reference_speed = {reference_speed!r}: must be a finite number > 0")
+        raise SprayInputError(
+            f"reference_speed = {reference_speed!r}: must be a finite number > 0 [m/s]"
+        )
     if not 0.0 < min_scale <= max_scale:
-        raise ValueError(
+        raise SprayInputError(
             f"min_scale, max_scale = {min_scale!r}, {max_scale!r}: need 0 < min <= max"
         )
     if ts.size < 2:

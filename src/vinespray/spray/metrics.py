@@ -60,7 +60,7 @@ def nominal_dose(nozzle: NozzleConfig, *, reference_speed: float, spray_width: f
         spray_width,
         "must be a finite number > 0 [m]",
     )
-    return nozzle.flow_l_per_s / (reference_speed * spray_width)
+    return float(nozzle.flow_l_per_s / (reference_speed * spray_width))
 
 
 def spray_metrics(dep: Deposit, *, reference_speed: float, spray_width: float) -> SprayMetrics:

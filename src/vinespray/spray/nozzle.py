@@ -260,6 +260,6 @@ def spray_width_for_overlap(
     for omega in np.arange(0.02, 2.0 + 1e-9, 0.005):
         if stroke_cv(nozzle, spray_width=omega * width / 2.0) > max_cv:
             break
-        best = omega * width / 2.0
+        best = float(omega * width / 2.0)
     require(best > 0.0, "max_cv", max_cv, "no stroke spacing reaches this uniformity")
     return best
