@@ -1,0 +1,36 @@
+"""Task-space control of the sprayer arm (paper section 2.3): tasks, limits, the QP and solvers.
+
+``TaskSpaceController(arm).solve(q, v_d, qdot_d)`` is eq. 18 (task first, posture in its null
+space, joint velocity and position limits); ``track(q, v_x, v_z)`` adds the P-controllers.
+"""
+
+from vinespray.control.config import TaskSpaceConfig
+from vinespray.control.limits import PositionLimit, VelocityLimit
+from vinespray.control.solvers import (
+    SATURATED,
+    SOLVERS,
+    TRACKED,
+    ActiveSetSolver,
+    ClarabelSolver,
+    SolveInfo,
+    make_solver,
+)
+from vinespray.control.tasks import PostureTask, SprayTask
+from vinespray.control.tsc import TaskSpaceController, TaskSpaceResult
+
+__all__ = [
+    "SATURATED",
+    "SOLVERS",
+    "TRACKED",
+    "ActiveSetSolver",
+    "ClarabelSolver",
+    "PositionLimit",
+    "PostureTask",
+    "SolveInfo",
+    "SprayTask",
+    "TaskSpaceConfig",
+    "TaskSpaceController",
+    "TaskSpaceResult",
+    "VelocityLimit",
+    "make_solver",
+]

@@ -1,0 +1,443 @@
+"""Solvers of the task-space QP (7 joint velocities, 4 task rows, box bounds).
+
+The paper's eq. 18 weighs the task against the posture. Here the task is the **primary**
+objective, so that a reachable task velocity is followed exactly and the posture acts only in the
+task's null space. With ``J`` (4, 7), task ``v`` (4,), posture velocity ``d`` (7,) and bounds
+``lb <= x <= ub``, each solve is
+
+1. *Task scaling* (beyond the paper): with ``m = sqrt(det(J J^T))`` below ``manipulability_min``
+   the task is shrunk, ``v <- (m / manipulability_min) v``, so that joint speeds stay moderate
+   near a singularity instead of rising to the bounds.
+2. *Exact tracking* when it is feasible::
+
+       min 1/2 ||x - d||^2   s.t.   J x = v,   lb <= x <= ub          (P1)
+
+   status ``"tracked"``: ``J x = v`` to rounding (residual <= 1e-10).
+3. Otherwise (no ``x`` in the bounds reaches ``v``) the paper's weighted problem::
+
+       min ||J x - v||^2 + w_p ||x - d||^2   s.t.   lb <= x <= ub      (P2, eq. 18)
+
+   status ``"saturated"``.
+
+``ActiveSetSolver`` ("active_set", the default) solves P1 with a dual active-set method
+(Goldfarb-Idnani) specialised to bounds: start from the projection of ``d`` onto ``J x = v``
+(one 4 x 4 Cholesky solve, the whole solve when no bound is active), then add the most violated
+bound, dropping bounds whose multiplier would turn negative, until all bounds hold; this ends in
+finitely many steps and proves P1 infeasible when a violated bound cannot be reached. P2 is a
+strictly convex box QP on the 7 x 7 normal matrix ``J^T J + w_p I``, solved by a primal
+active-set method started from the clipped unconstrained minimiser. ``ClarabelSolver``
+("clarabel") solves the same two problems with the Clarabel interior-point solver, as a reference.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vinespray.errors import SolverError
+
+FloatArray = NDArray[np.float64]
+log = logging.getLogger(__name__)
+
+TRACKED = "tracked"
+SATURATED = "saturated"
+
+_RESIDUAL_TOL = 1e-10  # [m/s, rad/s] J x = v holds to this for status "tracked"
+_BOUND_TOL = 1e-12  # [rad/s] a bound violated by more than this is added to the active set
+_RHO_EPS = 1e-9  # [-] a violated bound that moves less than this per unit multiplier is stuck
+_RATE_EPS = 1e-14
+_PIVOT_FLOOR = 1e-14  # [-] relative floor of the Cholesky pivots of J_F J_F^T
+
+
+@dataclass
+class SolveInfo:
+    """What the last solve did (overwritten by each solve)."""
+
+    status: str = TRACKED  # "tracked" (J x = v exactly) or "saturated" (eq. 18 fallback)
+    iterations: int = 0  # active-set changes
+    manipulability: float = 0.0  # sqrt(det(J J^T)) [-]
+    task_scale: float = 1.0  # [-] factor applied to v (1 unless near a singularity)
+    reason: str = ""  # why exact tracking was given up, for logs
+
+
+class QPSolver(Protocol):
+    """What the controller needs of a solver."""
+
+    name: str
+    info: SolveInfo
+
+    def solve(
+        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
+    ) -> FloatArray: ...
+
+
+def problem_data(
+    jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray, w_p: float
+) -> dict[str, Any]:
+    """Copies of one QP's data, kept by :class:`SolverError` for inspection."""
+    return {
+        "J": np.array(jac, dtype=float),
+        "v": np.array(v, dtype=float),
+        "qdot_d": np.array(d, dtype=float),
+        "lower": np.array(lb, dtype=float),
+        "upper": np.array(ub, dtype=float),
+        "w_p": w_p,
+    }
+
+
+# --------------------------------------------------------------- 4 x 4 Cholesky, plain floats
+_Chol = tuple[float, float, float, float, float, float, float, float, float, float]
+
+
+def _cholesky4(m: list[list[float]], floor: float) -> _Chol:
+    """Cholesky factor of the symmetric positive (semi)definite 4 x 4 ``m`` (lower triangle).
+
+    Pivots are floored at ``floor`` > 0, so a rank-deficient ``m`` still gets a finite factor.
+    """
+    m0, m1, m2, m3 = m
+    l00 = math.sqrt(max(m0[0], floor))
+    l10 = m1[0] / l00
+    l20 = m2[0] / l00
+    l30 = m3[0] / l00
+    l11 = math.sqrt(max(m1[1] - l10 * l10, floor))
+    l21 = (m2[1] - l20 * l10) / l11
+    l31 = (m3[1] - l30 * l10) / l11
+    l22 = math.sqrt(max(m2[2] - l20 * l20 - l21 * l21, floor))
+    l32 = (m3[2] - l30 * l20 - l31 * l21) / l22
+    l33 = math.sqrt(max(m3[3] - l30 * l30 - l31 * l31 - l32 * l32, floor))
+    return (l00, l10, l11, l20, l21, l22, l30, l31, l32, l33)
+
+
+def _cho_solve4(c: _Chol, r: list[float] | tuple[float, ...]) -> list[float]:
+    """Solve ``L L^T y = r`` with the factor of :func:`_cholesky4`."""
+    l00, l10, l11, l20, l21, l22, l30, l31, l32, l33 = c
+    z0 = r[0] / l00
+    z1 = (r[1] - l10 * z0) / l11
+    z2 = (r[2] - l20 * z0 - l21 * z1) / l22
+    z3 = (r[3] - l30 * z0 - l31 * z1 - l32 * z2) / l33
+    y3 = z3 / l33
+    y2 = (z2 - l32 * y3) / l22
+    y1 = (z1 - l21 * y2 - l31 * y3) / l11
+    y0 = (z0 - l10 * y1 - l20 * y2 - l30 * y3) / l00
+    return [y0, y1, y2, y3]
+
+
+def _downdate(m: list[list[float]], cols: list[tuple[float, ...]], fixed: dict[int, Any]) -> list:
+    """``m - sum_i J_i J_i^T`` over the fixed columns ``i`` (J_F J_F^T from J J^T)."""
+    out = [row[:] for row in m]
+    for i in fixed:
+        c = cols[i]
+        for a in range(4):
+            ca = c[a]
+            row = out[a]
+            for b in range(4):
+                row[b] -= ca * c[b]
+    return out
+
+
+def task_scale(manipulability: float, manipulability_min: float) -> float:
+    """[-] factor on the task velocity: 1 above ``manipulability_min``, linear to 0 below."""
+    if manipulability >= manipulability_min:
+        return 1.0
+    return manipulability / manipulability_min
+
+
+class ActiveSetSolver:
+    """Exact-tracking dual active-set solver with the eq. 18 box-QP fallback (module doc)."""
+
+    name = "active_set"
+
+    def __init__(self, *, w_p: float, manipulability_min: float, max_iterations: int) -> None:
+        self.w_p = float(w_p)
+        self.manipulability_min = float(manipulability_min)
+        self.max_iterations = int(max_iterations)
+        self.info = SolveInfo()
+        self._m = np.empty((4, 4))
+        self._h = np.empty((7, 7))
+        self._w_eye = self.w_p * np.eye(7)
+        self._g = np.empty(7)
+
+    def solve(
+        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
+    ) -> FloatArray:
+        """(7,) joint velocities [rad/s] for ``J`` (4, 7), ``v`` (4,), ``d`` (7,), bounds (7,)."""
+        info = self.info
+        mfull = np.dot(jac, jac.T, out=self._m).tolist()
+        reg = _PIVOT_FLOOR * (mfull[0][0] + mfull[1][1] + mfull[2][2] + mfull[3][3]) + 1e-300
+        chol = _cholesky4(mfull, reg)
+        manip = chol[0] * chol[2] * chol[5] * chol[9]
+        scale = task_scale(manip, self.manipulability_min)
+        info.manipulability = manip
+        info.task_scale = scale
+        info.iterations = 0
+        info.reason = ""
+        if scale < 1.0:
+            v = v * scale
+        lam = _cho_solve4(chol, (np.dot(jac, d) - v).tolist())
+        x = d - np.dot(lam, jac)  # projection of d onto J x = v
+        xl = x.tolist()
+        if not math.isfinite(sum(xl)):
+            raise SolverError(
+                "task-space QP: non-finite joint velocities (non-finite input?)",
+                problem=problem_data(jac, v, d, lb, ub, self.w_p),
+            )
+        lbl = lb.tolist()
+        ubl = ub.tolist()
+        touching = False
+        for i in range(7):
+            xi = xl[i]
+            if xi > ubl[i] or xi < lbl[i]:
+                if xi > ubl[i] + _BOUND_TOL or xi < lbl[i] - _BOUND_TOL:
+                    break
+                touching = True  # within rounding of a bound: clip below
+        else:
+            info.status = TRACKED
+            if touching:
+                np.clip(x, lb, ub, out=x)
+            return x
+        out = self._active_set(jac, v, d, lbl, ubl, mfull, reg, xl, lam)
+        if out is None:
+            info.status = SATURATED
+            log.debug("task not trackable (%s): eq. 18 fallback", info.reason)
+            return self._weighted(jac, v, d, lb, ub)
+        info.status = TRACKED
+        return out
+
+    # ------------------------------------------------------------------ exact tracking (P1)
+    def _active_set(
+        self,
+        jac: FloatArray,
+        v: FloatArray,
+        d: FloatArray,
+        lbl: list[float],
+        ubl: list[float],
+        mfull: list[list[float]],
+        reg: float,
+        x: list[float],
+        lam: list[float],
+    ) -> FloatArray | None:
+        """Goldfarb-Idnani from the equality-constrained start ``x``; None if P1 is infeasible."""
+        info = self.info
+        cols = list(zip(*jac.tolist(), strict=True))  # 7 columns of 4
+        active: dict[int, list[float]] = {}  # joint -> [side (+1 upper, -1 lower), bound, mult]
+        iterations = 0
+        while True:
+            p = -1
+            worst = _BOUND_TOL
+            sp = 0.0
+            for i in range(7):
+                if i in active:
+                    continue
+                over = x[i] - ubl[i]
+                under = lbl[i] - x[i]
+                if over > worst:
+                    p, worst, sp = i, over, 1.0
+                elif under > worst:
+                    p, worst, sp = i, under, -1.0
+            if p < 0:
+                break
+            bp = ubl[p] if sp > 0.0 else lbl[p]
+            t_p = 0.0
+            while True:
+                iterations += 1
+                if iterations > self.max_iterations:
+                    info.iterations = iterations
+                    info.reason = "iteration limit"
+                    return None
+                chol = _cholesky4(_downdate(mfull, cols, active), reg)
+                cp = cols[p]
+                w = _cho_solve4(chol, cp)
+                w0, w1, w2, w3 = w
+                rho = 1.0 - (cp[0] * w0 + cp[1] * w1 + cp[2] * w2 + cp[3] * w3)
+                t_full = sp * (x[p] - bp) / rho if rho > _RHO_EPS else math.inf
+                t_part = math.inf
+                drop = -1
+                rates = {}
+                for i, (si, _, ui) in active.items():
+                    ci = cols[i]
+                    rate = si * sp * (ci[0] * w0 + ci[1] * w1 + ci[2] * w2 + ci[3] * w3)
+                    rates[i] = rate
+                    if rate < -_RATE_EPS and ui / -rate < t_part:
+                        t_part = ui / -rate
+                        drop = i
+                if t_full == math.inf and drop < 0:
+                    info.iterations = iterations
+                    info.reason = f"bound of joint {p + 1} unreachable"
+                    return None
+                t = min(t_full, t_part)
+                st = sp * t
+                for j in range(7):
+                    if j not in active:
+                        cj = cols[j]
+                        x[j] += st * (cj[0] * w0 + cj[1] * w1 + cj[2] * w2 + cj[3] * w3)
+                x[p] -= st
+                for a in range(4):
+                    lam[a] -= st * w[a]
+                for i, rate in rates.items():
+                    active[i][2] += t * rate
+                t_p += t
+                if t_full <= t_part:
+                    x[p] = bp
+                    active[p] = [sp, bp, t_p]
+                    break
+                x[drop] = active[drop][1]
+                del active[drop]
+        info.iterations = iterations
+        # polish: solve the final active set afresh, so that J x = v holds to rounding
+        y = d.copy()
+        for i, (_, b, _) in active.items():
+            y[i] = b
+        chol = _cholesky4(_downdate(mfull, cols, active), reg)
+        lam = _cho_solve4(chol, (np.dot(jac, y) - v).tolist())
+        step = np.dot(lam, jac)
+        for i in active:
+            step[i] = 0.0
+        out = y - step
+        np.clip(out, lbl, ubl, out=out)
+        residual = np.abs(np.dot(jac, out) - v).max()
+        if not residual <= _RESIDUAL_TOL:
+            info.reason = f"residual {residual:.3g}"
+            return None
+        return out
+
+    # -------------------------------------------------------------- eq. 18 fallback (P2)
+    def _weighted(
+        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
+    ) -> FloatArray:
+        """Primal active-set method for the strictly convex box QP of eq. 18."""
+        h = np.dot(jac.T, jac, out=self._h)
+        h += self._w_eye
+        g = np.dot(v, jac, out=self._g)
+        g += self.w_p * d
+        np.negative(g, out=g)  # minimise 1/2 x'Hx + g'x
+        # start: the unconstrained minimiser, clipped; bounds it was clipped to are active
+        x: FloatArray = np.clip(np.linalg.solve(h, -g), lb, ub)
+        lbl = lb.tolist()
+        ubl = ub.tolist()
+        xl = x.tolist()
+        fixed = [xl[i] <= lbl[i] or xl[i] >= ubl[i] for i in range(7)]
+        info = self.info
+        for _ in range(self.max_iterations):
+            info.iterations += 1
+            grad = (h @ x + g).tolist()
+            free = [i for i in range(7) if not fixed[i]]
+            step = (
+                np.linalg.solve(h[np.ix_(free, free)], [-grad[i] for i in free]).tolist()
+                if free
+                else []
+            )
+            if not free or max(map(abs, step)) <= _BOUND_TOL:
+                # stationary on the free set: release the bound with the wrongest multiplier
+                worst, release = _BOUND_TOL, -1
+                for i in range(7):
+                    if fixed[i] and ubl[i] > lbl[i]:
+                        pull = grad[i] if xl[i] >= ubl[i] else -grad[i]  # > 0: wants inside
+                        if pull > worst:
+                            worst, release = pull, i
+                if release < 0:
+                    return x.copy()
+                fixed[release] = False
+                continue
+            alpha, block = 1.0, -1
+            for i, s in zip(free, step, strict=True):
+                room = ubl[i] - xl[i] if s > 0.0 else lbl[i] - xl[i]
+                if s != 0.0 and room / s < alpha:
+                    alpha, block = max(room / s, 0.0), i
+            for i, s in zip(free, step, strict=True):
+                xl[i] += alpha * s
+            if block >= 0:
+                xl[block] = ubl[block] if step[free.index(block)] > 0.0 else lbl[block]
+                fixed[block] = True
+            x[:] = xl
+            np.clip(x, lb, ub, out=x)  # rounding of the step must not leave the box
+            xl = x.tolist()
+        raise SolverError(
+            f"eq. 18 box QP did not converge in {self.max_iterations} iterations",
+            problem=problem_data(jac, v, d, lb, ub, self.w_p),
+        )
+
+
+class ClarabelSolver:
+    """The same P1 / P2 logic with the Clarabel interior-point solver (slow; a reference)."""
+
+    name = "clarabel"
+
+    def __init__(self, *, w_p: float, manipulability_min: float, max_iterations: int) -> None:
+        import clarabel  # optional dependency, imported only when this solver is chosen
+        import scipy.sparse as sparse
+
+        self._clarabel = clarabel
+        self._sparse = sparse
+        self.w_p = float(w_p)
+        self.manipulability_min = float(manipulability_min)
+        self.info = SolveInfo()
+        settings = clarabel.DefaultSettings()
+        settings.verbose = False
+        settings.max_iter = max(50, max_iterations)
+        settings.tol_gap_abs = 1e-12
+        settings.tol_gap_rel = 1e-12
+        settings.tol_feas = 1e-12
+        self._settings = settings
+        eye = np.eye(7)
+        self._box = sparse.csc_matrix(np.vstack((eye, -eye)))
+
+    def _run(self, p: FloatArray, q: FloatArray, a: Any, b: FloatArray, cones: list) -> Any:
+        sparse = self._sparse
+        solver = self._clarabel.DefaultSolver(
+            sparse.triu(sparse.csc_matrix(p), format="csc"), q, a, b, cones, self._settings
+        )
+        return solver.solve()
+
+    def solve(
+        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
+    ) -> FloatArray:
+        """(7,) joint velocities [rad/s]; same contract as :meth:`ActiveSetSolver.solve`."""
+        clarabel = self._clarabel
+        status = clarabel.SolverStatus
+        info = self.info
+        manip = math.sqrt(max(float(np.linalg.det(jac @ jac.T)), 0.0))
+        scale = task_scale(manip, self.manipulability_min)
+        info.manipulability, info.task_scale, info.iterations = manip, scale, 0
+        v = v * scale
+        bounds = np.concatenate((ub, -lb))
+        a = self._sparse.vstack((self._sparse.csc_matrix(jac), self._box), format="csc")
+        cones = [clarabel.ZeroConeT(4), clarabel.NonnegativeConeT(14)]
+        sol = self._run(np.eye(7), -d, a, np.concatenate((v, bounds)), cones)
+        if sol.status in (status.Solved, status.AlmostSolved):
+            x = np.clip(np.array(sol.x), lb, ub)
+            if np.abs(jac @ x - v).max() <= 1e-7:
+                info.status, info.iterations, info.reason = TRACKED, int(sol.iterations), ""
+                return x
+        info.reason = str(sol.status)
+        p = jac.T @ jac + self.w_p * np.eye(7)
+        sol = self._run(2.0 * p, -2.0 * (jac.T @ v + self.w_p * d), self._box, bounds,
+                        [clarabel.NonnegativeConeT(14)])  # fmt: skip
+        if sol.status not in (status.Solved, status.AlmostSolved):
+            raise SolverError(
+                f"clarabel could not solve eq. 18: {sol.status}",
+                problem=problem_data(jac, v, d, lb, ub, self.w_p),
+            )
+        info.status, info.iterations = SATURATED, int(sol.iterations)
+        return np.clip(np.array(sol.x), lb, ub)
+
+
+SOLVERS: dict[str, type[ActiveSetSolver] | type[ClarabelSolver]] = {
+    ActiveSetSolver.name: ActiveSetSolver,
+    ClarabelSolver.name: ClarabelSolver,
+}
+
+
+def make_solver(
+    name: str, *, w_p: float, manipulability_min: float, max_iterations: int
+) -> ActiveSetSolver | ClarabelSolver:
+    """The solver registered under ``name`` ("active_set" or "clarabel")."""
+    try:
+        cls = SOLVERS[name]
+    except KeyError:
+        raise SolverError(f"unknown solver {name!r} (known: {', '.join(SOLVERS)})") from None
+    return cls(w_p=w_p, manipulability_min=manipulability_min, max_iterations=max_iterations)
