@@ -520,7 +520,7 @@ def test_stroke_cv_of_abutting_uniform_passes_is_the_semicircle_cv():
 def test_spray_width_for_overlap_fraction():
     nozzle = NozzleConfig()
     assert spray_width_for_overlap(nozzle, overlap=0.25) == pytest.approx(
-        0.75 * 2 * 0.3 * math.tan(math.radians(40.0))
+        0.75 * 2 * nozzle.spray_distance * math.tan(math.radians(40.0))
     )
     with pytest.raises(ConfigError, match="overlap"):
         spray_width_for_overlap(nozzle, overlap=1.0)

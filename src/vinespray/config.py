@@ -40,6 +40,15 @@ class RunConfig:
     nozzle: NozzleConfig = field(default_factory=NozzleConfig)
     deposition: DepositionConfig = field(default_factory=DepositionConfig)
 
+    def __post_init__(self) -> None:
+        robot_d = self.robot.sprayer.spray_distance
+        if self.nozzle.spray_distance != robot_d:
+            raise ConfigError(
+                f"nozzle.spray_distance = {self.nozzle.spray_distance}: must equal "
+                f"robot.sprayer.spray_distance = {robot_d} (the spray frame is that far from the "
+                "nozzle)"
+            )
+
     def replace(self, **sections: Any) -> RunConfig:
         """A copy with whole sections replaced."""
         return dataclasses.replace(self, **sections)

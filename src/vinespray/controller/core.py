@@ -229,8 +229,12 @@ class SprayController:
         self._next_mpc += self._T
         if self._next_mpc <= self._tau:
             self._next_mpc = self._tau + self._T
-        if ok and elapsed <= self._T:
+        late = elapsed > self._T
+        if ok and (not late or self._plan_x is None):  # late but nothing better to follow
             self._plan_tau, self._plan_x, self._plan_u = self._tau, sol.x, sol.u
+            if late:
+                self._set_degraded("MPC took longer than its step; using its late plan")
+                return
             self.info.mpc_slack = float(getattr(sol, "slack_max", 0.0))
             self._mpc_failures = 0
             if self.status is Status.DEGRADED and self.reason.startswith("MPC"):

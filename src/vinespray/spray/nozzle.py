@@ -29,8 +29,9 @@ Defaults and where they come from
   pattern as reported for hollow-cone nozzles on patternators (e.g. Tamagnone, Balsari, Marucco,
   2014, on 60 hollow-cone nozzle models at 5 bar); the ring's radius and width are assumed shape
   parameters, not measured values.
-- ``spray_distance = 0.3 m``: assumed (the paper does not state its spray-frame offset); it puts
-  an 80 deg footprint of 0.5 m diameter on the canopy. Align it with the robot's tool offset.
+- ``spray_distance = 0.35 m``: the spray frame of the paper's robot lies 0.35 m from the nozzle
+  along the spray direction (``vinespray.robot.SprayerConfig``); an 80 deg cone then wets a disc
+  of 0.59 m diameter on the canopy. A run configuration requires both to agree.
 - Pump timing (``pump_on_delay_s = 0.15``, ``pump_off_delay_s = 0.10``,
   ``flow_time_constant_s = 0.05``): assumed values for a small on/off pump and hose (the paper
   switches the pump from a microcontroller and gives no timing); set them from a measurement.
@@ -64,7 +65,7 @@ class NozzleConfig:
 
     flow_l_per_min: float = 0.6  # [L/min] flow with the pump fully on, at the rated pressure
     spray_angle_deg: float = 80.0  # [deg] full cone angle
-    spray_distance: float = 0.3  # [m] nozzle to spray frame along the spray direction
+    spray_distance: float = 0.35  # [m] nozzle to spray frame along the spray direction
     profile: Profile = "hollow_cone"  # deposition profile across the cone
     gaussian_sigma: float = 0.5  # [-] "gaussian": sigma relative to the footprint radius
     ring_radius: float = 0.7  # [-] "hollow_cone": ring centre relative to the footprint radius

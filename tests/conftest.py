@@ -1,0 +1,30 @@
+"""Shared fixtures: example rows and fast run configurations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from vinespray.config import RunConfig
+from vinespray.row.io import load_row
+from vinespray.row.model import Row
+from vinespray.sim.config import SimConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+ROWS = ROOT / "examples" / "rows"
+
+
+@pytest.fixture(scope="session")
+def short_row() -> Row:
+    return load_row(ROWS / "short_row.yaml")
+
+
+@pytest.fixture(scope="session")
+def paper_row() -> Row:
+    return load_row(ROWS / "paper_row.yaml")
+
+
+@pytest.fixture(scope="session")
+def kinematic_config() -> RunConfig:
+    return RunConfig(sim=SimConfig(plant="kinematic"))

@@ -1,0 +1,115 @@
+"""The whole pipeline in closed loop: reference -> MPC -> task-space control -> plant."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vinespray.config import RunConfig, paper_config
+from vinespray.controller import Status
+from vinespray.report.metrics import run_metrics
+from vinespray.row.model import Row
+from vinespray.sim.config import SensorConfig, SimConfig
+from vinespray.sim.loop import STATUS_CODES, SimRun, simulate
+
+GOLDEN = Path(__file__).with_name("golden") / "short_row_kinematic.json"
+
+
+@pytest.fixture(scope="module")
+def kinematic_run(short_row: Row, kinematic_config: RunConfig) -> SimRun:
+    return simulate(kinematic_config, short_row)
+
+
+def test_run_finishes_the_row_at_rest(kinematic_run: SimRun) -> None:
+    c = kinematic_run.columns
+    assert kinematic_run.finished
+    assert c["status"][-1] == STATUS_CODES[Status.FINISHED]
+    assert c["v_base_cmd"][-1] == 0.0 and not c["qdot_cmd"][-1].any()
+    # the spray frame has passed the last segment's end
+    assert c["p_spray"][:, 0].max() >= kinematic_run.row.end - 0.02
+    assert all(status != "stopping" for _, status, _ in kinematic_run.events)
+
+
+def test_tracking_limits_and_base_adaptation(kinematic_run: SimRun) -> None:
+    m = run_metrics(kinematic_run)
+    opt = m["tracking_mm"]["vs_optimal"]
+    assert opt["rms"]["total"] <= 1.0
+    assert opt["max"]["total"] <= 5.0
+    assert m["limits"] == {
+        "joint_position_violations": 0,
+        "joint_velocity_violations": 0,
+        "base_velocity_violations": 0,
+    }
+    speed = m["base_speed_mps"]
+    assert speed["gaps_mean"] >= 1.2 * speed["tallest_foliage_mean"]
+
+
+def test_pump_follows_the_foliage(kinematic_run: SimRun) -> None:
+    c = kinematic_run.columns
+    x, z = c["p_spray_meas"][:, 0], c["p_spray_meas"][:, 2]
+    inside = kinematic_run.row.contains(x, z)
+    running = c["status"] == STATUS_CODES[Status.RUNNING]
+    assert np.array_equal(c["pump"][running] > 0.5, inside[running])
+    assert c["pump"][~running].max(initial=0.0) == 0.0 or inside[~running].any()
+
+
+def test_metrics_match_the_stored_golden_run(kinematic_run: SimRun) -> None:
+    """Regression guard: key metrics of the short row on the kinematic plant stay where they
+    were when the golden file was written (regenerate it on purpose with VINESPRAY_GOLDEN=1)."""
+    m = run_metrics(kinematic_run)
+    keys = {
+        "duration_s": m["duration_s"],
+        "vs_optimal_rms_mm": m["tracking_mm"]["vs_optimal"]["rms"]["total"],
+        "vs_reference_rms_mm": m["tracking_mm"]["vs_reference"]["rms"]["total"],
+        "base_mean_mps": m["base_speed_mps"]["mean"],
+        "base_gaps_mps": m["base_speed_mps"]["gaps_mean"],
+        "base_tallest_mps": m["base_speed_mps"]["tallest_foliage_mean"],
+    }
+    import os
+
+    if os.environ.get("VINESPRAY_GOLDEN") == "1" or not GOLDEN.exists():
+        GOLDEN.parent.mkdir(exist_ok=True)
+        GOLDEN.write_text(json.dumps(keys, indent=2) + "\n", encoding="utf-8")
+    golden = json.loads(GOLDEN.read_text(encoding="utf-8"))
+    for key, value in golden.items():
+        assert keys[key] == pytest.approx(value, rel=0.02, abs=0.02), key
+
+
+def test_same_seed_gives_the_same_run_bit_for_bit(short_row: Row) -> None:
+    noisy = SimConfig(
+        plant="kinematic",
+        seed=7,
+        sensors=SensorConfig(joint_noise=1e-4, odometry_noise=1e-4, joint_resolution=1e-5),
+    )
+    cfg = RunConfig(sim=noisy)
+    a = simulate(cfg, short_row).columns
+    b = simulate(cfg, short_row).columns
+    for name in a:
+        if name in ("mpc_ms", "tsc_ms"):  # wall-clock timings
+            continue
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
+    c = simulate(cfg.replace(sim=dataclasses.replace(noisy, seed=8)), short_row).columns
+    assert not np.array_equal(a["p_base_meas"], c["p_base_meas"], equal_nan=True)
+
+
+def test_paper_setup_runs_at_ten_hertz(short_row: Row) -> None:
+    cfg = paper_config().replace(sim=SimConfig(plant="kinematic"))
+    run = simulate(cfg, short_row)
+    assert run.finished
+    dt = np.diff(run.columns["t"])
+    assert np.allclose(dt, 0.1)
+    assert run.columns["mpc_solved"].all()
+
+
+@pytest.mark.slow
+def test_physics_plant_sprays_the_row(short_row: Row) -> None:
+    run = simulate(RunConfig(), short_row)
+    m = run_metrics(run)
+    assert run.finished
+    assert m["tracking_mm"]["vs_optimal"]["rms"]["total"] <= 1.0
+    assert m["tracking_mm"]["vs_optimal"]["max"]["total"] <= 5.0
+    assert sum(m["limits"].values()) == 0

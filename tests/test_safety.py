@@ -1,0 +1,123 @@
+"""Faults injected into a closed-loop run: the controller stops safely, says why, keeps every
+command within limits, and resumes where the fault clears."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vinespray.config import RunConfig
+from vinespray.controller import Status
+from vinespray.controller.types import Feedback
+from vinespray.report.metrics import limit_violations
+from vinespray.row.model import Row
+from vinespray.sim.config import FaultConfig, SimConfig
+from vinespray.sim.loop import STATUS_CODES, SimRun, build, simulate
+
+STOPPED = (STATUS_CODES[Status.STOPPING], STATUS_CODES[Status.STOPPED])
+
+
+def _run(row: Row, *faults: FaultConfig, max_duration: float = 0.0) -> SimRun:
+    sim = SimConfig(plant="kinematic", faults=faults, max_duration=max_duration)
+    return simulate(RunConfig(sim=sim), row)
+
+
+def _check_commands(run: SimRun) -> None:
+    c = run.columns
+    assert sum(limit_violations(run).values()) == 0
+    for name in ("v_base_cmd", "qdot_cmd"):
+        assert np.isfinite(c[name]).all()
+    a_max = run.config.mpc.u_max[0]
+    dt = run.config.controller.control_dt
+    assert np.abs(np.diff(c["v_base_cmd"])).max() <= a_max * dt + 1e-12
+    stopped = np.isin(c["status"], STOPPED)
+    assert not (c["pump"][stopped] > 0).any(), "pump on while stopping or stopped"
+
+
+def _reasons(run: SimRun, status: str) -> list[str]:
+    return [reason for _, s, reason in run.events if s == status]
+
+
+@pytest.mark.parametrize(
+    ("fault", "reason"),
+    [
+        (FaultConfig(kind="dropout", start=6.0, duration=0.6), "stale feedback"),
+        (FaultConfig(kind="nan_burst", start=6.0, duration=0.2), "NaN"),
+        (FaultConfig(kind="frozen_encoder", start=6.0, duration=1.0), "frozen"),
+        (FaultConfig(kind="stop", start=6.0, duration=2.0), "stop requested"),
+    ],
+)
+def test_fault_stops_safely_then_resumes_and_finishes(
+    short_row: Row, fault: FaultConfig, reason: str
+) -> None:
+    run = _run(short_row, fault)
+    _check_commands(run)
+    stops = _reasons(run, "stopping")
+    assert stops and reason in stops[0]
+    assert "stopped" in [s for _, s, _ in run.events]
+    t_stop = next(t for t, s, _ in run.events if s == "stopping")
+    assert fault.start <= t_stop <= fault.start + 0.25
+    assert run.finished, run.events
+
+
+def test_stop_request_without_resume_holds_still(short_row: Row) -> None:
+    run = _run(short_row, FaultConfig(kind="stop", start=4.0, duration=0.0), max_duration=12.0)
+    _check_commands(run)
+    assert not run.finished
+    c = run.columns
+    late = c["t"] > 8.0
+    assert (c["status"][late] == STATUS_CODES[Status.STOPPED]).all()
+    assert not c["qdot_cmd"][late].any() and not c["v_base_cmd"][late].any()
+    assert np.ptp(c["p_base"][late]) == 0.0
+
+
+def test_odometry_jump_degrades_and_replans(short_row: Row) -> None:
+    run = _run(short_row, FaultConfig(kind="odometry_jump", start=6.0, duration=0.0, magnitude=0.1))
+    _check_commands(run)
+    degraded = _reasons(run, "degraded")
+    assert degraded and "odometry jumped by +0.100 m" in degraded[0]
+    assert run.finished
+
+
+def test_push_on_the_base_is_absorbed(short_row: Row) -> None:
+    run = _run(short_row, FaultConfig(kind="push", start=6.0, duration=0.5, magnitude=60.0))
+    _check_commands(run)
+    assert run.finished
+    assert not _reasons(run, "stopping")
+
+
+def test_late_or_repeated_feedback_is_never_fresh(short_row: Row) -> None:
+    cfg = RunConfig(sim=SimConfig(plant="kinematic"))
+    arm, ctl, plant, _ = build(cfg, short_row)
+    q, _, p, _ = plant.state()
+    timeout = cfg.controller.safety.feedback_timeout
+    fb = Feedback(t=0.0, q=q, p_base=p)
+    cmd = ctl.step(fb, now=0.0)
+    assert cmd.status is Status.RUNNING
+    now = 0.0
+    while now < timeout + 0.05:  # the same old message again and again
+        now += 0.01
+        cmd = ctl.step(fb, now=now)
+    assert cmd.status is Status.STOPPING and "stale feedback" in cmd.reason
+    older = Feedback(t=-0.5, q=q, p_base=p)  # a late, reordered message
+    assert not ctl._monitor.is_new(older)
+
+
+def test_joint_outside_its_limits_stops(short_row: Row) -> None:
+    cfg = RunConfig(sim=SimConfig(plant="kinematic"))
+    arm, ctl, plant, _ = build(cfg, short_row)
+    q, _, p, _ = plant.state()
+    ctl.step(Feedback(t=0.0, q=q, p_base=p), now=0.0)
+    bad = q.copy()
+    bad[1] = arm.q_max[1] + 0.1
+    cmd = ctl.step(Feedback(t=0.01, q=bad, p_base=p), now=0.01)
+    assert cmd.status is Status.STOPPING
+    assert "joint 2" in cmd.reason
+    assert not cmd.pump
+
+
+def test_no_feedback_yet_holds_still(short_row: Row) -> None:
+    cfg = RunConfig(sim=SimConfig(plant="kinematic"))
+    _, ctl, _, _ = build(cfg, short_row)
+    cmd = ctl.step(None, now=0.0)
+    assert cmd.v_base == 0.0 and not cmd.qdot.any() and not cmd.pump
