@@ -88,7 +88,7 @@ def test_push_on_the_base_is_absorbed(short_row: Row) -> None:
 
 def test_late_or_repeated_feedback_is_never_fresh(short_row: Row) -> None:
     cfg = RunConfig(sim=SimConfig(plant="kinematic"))
-    arm, ctl, plant, _ = build(cfg, short_row)
+    _, ctl, plant = build(cfg, short_row)
     q, _, p, _ = plant.state()
     timeout = cfg.controller.safety.feedback_timeout
     fb = Feedback(t=0.0, q=q, p_base=p)
@@ -105,7 +105,7 @@ def test_late_or_repeated_feedback_is_never_fresh(short_row: Row) -> None:
 
 def test_joint_outside_its_limits_stops(short_row: Row) -> None:
     cfg = RunConfig(sim=SimConfig(plant="kinematic"))
-    arm, ctl, plant, _ = build(cfg, short_row)
+    arm, ctl, plant = build(cfg, short_row)
     q, _, p, _ = plant.state()
     ctl.step(Feedback(t=0.0, q=q, p_base=p), now=0.0)
     bad = q.copy()
@@ -118,6 +118,6 @@ def test_joint_outside_its_limits_stops(short_row: Row) -> None:
 
 def test_no_feedback_yet_holds_still(short_row: Row) -> None:
     cfg = RunConfig(sim=SimConfig(plant="kinematic"))
-    _, ctl, _, _ = build(cfg, short_row)
+    _, ctl, _ = build(cfg, short_row)
     cmd = ctl.step(None, now=0.0)
     assert cmd.v_base == 0.0 and not cmd.qdot.any() and not cmd.pump

@@ -83,8 +83,8 @@ class SimRun:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
-def build(config: RunConfig, row: Row) -> tuple[Gen3Sprayer, SprayController, Plant, float]:
-    """The robot model, the controller and the plant for a run; returns also the start time."""
+def build(config: RunConfig, row: Row) -> tuple[Gen3Sprayer, SprayController, Plant]:
+    """The robot model, the controller and the plant for a run, the robot at rest at the start."""
     arm = Gen3Sprayer(config.robot)
     q0 = np.array(arm.q_preferred, dtype=float)
     p_arm = arm.spray_position(q0)
@@ -116,7 +116,7 @@ def build(config: RunConfig, row: Row) -> tuple[Gen3Sprayer, SprayController, Pl
         )
     else:
         plant = KinematicPlant(q0=q0, p_base0=p_base0, base_accel_max=sim.base_accel_max)
-    return arm, ctl, plant, 0.0
+    return arm, ctl, plant
 
 
 def simulate(
@@ -127,7 +127,7 @@ def simulate(
 ) -> SimRun:
     """Spray ``row`` in simulation; ``progress(fraction)`` is called about once per second of
     simulated time."""
-    arm, ctl, plant, _ = build(config, row)
+    arm, ctl, plant = build(config, row)
     ref: LawnmowerReference = ctl.reference  # type: ignore[assignment]
     sim = config.sim
     dt = config.controller.control_dt
