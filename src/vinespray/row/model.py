@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
+from itertools import pairwise
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,7 +58,8 @@ class Segment:
     @property
     def area(self) -> float:
         """[m^2] foliage area (boundaries linear between points)."""
-        return float(np.trapezoid(self.upper - self.lower, self.x))
+        thickness = self.upper - self.lower
+        return float(np.sum(0.5 * (thickness[1:] + thickness[:-1]) * np.diff(self.x)))
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Segment):
@@ -71,22 +74,47 @@ class Segment:
     __hash__ = None  # type: ignore[assignment]
 
 
+def point_problem(
+    x: FloatArray, lower: FloatArray, upper: FloatArray
+) -> tuple[str, int, str] | None:
+    """The first point of a segment that breaks a rule, as ``(field, index, what)``, else None.
+
+    ``x``, ``lower`` and ``upper`` have the same shape ``(n,)``. ``what`` starts with the offending
+    value, e.g. ``("upper", 2, "0.4: must be greater than lower = 0.5")``. Shared by
+    :func:`make_segment` and the row file readers, which add the place (segment, file line).
+    """
+    for j in range(x.size):
+        for name, arr in (("x", x), ("lower", lower), ("upper", upper)):
+            if not math.isfinite(arr[j]):
+                return name, j, f"{float(arr[j])}: must be a finite number"
+        xj, lo, up = float(x[j]), float(lower[j]), float(upper[j])
+        if xj < 0.0:
+            return "x", j, f"{xj}: must be >= 0"
+        if j and xj <= x[j - 1]:
+            return "x", j, f"{xj}: must be greater than x[{j - 1}] = {float(x[j - 1])}"
+        if lo < 0.0:
+            return "lower", j, f"{lo}: must be >= 0 (height above ground)"
+        if up <= lo:
+            return "upper", j, f"{up}: must be greater than lower = {lo}"
+    return None
+
+
 def make_segment(
     x: ArrayLike, lower: ArrayLike, upper: ArrayLike, *, index: int = 0, source: str | None = None
 ) -> Segment:
-    """Validate and build a :class:`Segment`; errors name the segment, the field and the index."""
+    """Validate and build a :class:`Segment`; errors name the segment, the field and the index.
+
+    The arrays are copied and made read-only.
+    """
     where = f"{_where(source)}segments[{index}]"
     arrays: dict[str, FloatArray] = {}
     for name, values in (("x", x), ("lower", lower), ("upper", upper)):
         try:
             arr = np.array(values, dtype=float)
-        except (TypeError, ValueError):
-            raise RowError(f"{where}.{name} = {values!r}: expected a list of numbers") from None
+        except (TypeError, ValueError, OverflowError):
+            raise RowError(f"{where}.{name}: expected a list of numbers") from None
         if arr.ndim != 1:
             raise RowError(f"{where}.{name}: expected a flat list of numbers")
-        for j, v in enumerate(arr):
-            if not math.isfinite(v):
-                raise RowError(f"{where}.{name}[{j}] = {v}: must be a finite number")
         arrays[name] = arr
     n = arrays["x"].size
     if n < 2:
@@ -95,20 +123,26 @@ def make_segment(
         if arrays[name].size != n:
             raise RowError(f"{where}.{name}: has {arrays[name].size} values, x has {n}")
     xs, lo, up = arrays["x"], arrays["lower"], arrays["upper"]
-    for j in range(n):
-        if xs[j] < 0.0:
-            raise RowError(f"{where}.x[{j}] = {xs[j]}: must be >= 0")
-        if j and xs[j] <= xs[j - 1]:
-            raise RowError(
-                f"{where}.x[{j}] = {xs[j]}: must be greater than x[{j - 1}] = {xs[j - 1]}"
-            )
-        if lo[j] < 0.0:
-            raise RowError(f"{where}.lower[{j}] = {lo[j]}: must be >= 0 (height above ground)")
-        if up[j] <= lo[j]:
-            raise RowError(f"{where}.upper[{j}] = {up[j]}: must be greater than lower = {lo[j]}")
+    problem = point_problem(xs, lo, up)
+    if problem is not None:
+        name, j, what = problem
+        raise RowError(f"{where}.{name}[{j}] = {what}")
     for arr in (xs, lo, up):
         arr.setflags(write=False)
     return Segment(x=xs, lower=lo, upper=up)
+
+
+def overlap_problem(segments: tuple[Segment, ...], i: int) -> str:
+    """What is wrong with segment ``i`` found by :func:`first_overlap`, starting with its x[0]."""
+    return f"{segments[i].start}: overlaps segment {i - 1}, which ends at x = {segments[i - 1].end}"
+
+
+def first_overlap(segments: tuple[Segment, ...]) -> int | None:
+    """Index ``i`` of the first segment that starts at or before the end of segment ``i - 1``."""
+    for i in range(1, len(segments)):
+        if segments[i].start <= segments[i - 1].end:
+            return i
+    return None
 
 
 @dataclass(frozen=True)
@@ -121,15 +155,12 @@ class Row:
 
     def __post_init__(self) -> None:
         where = _where(self.source)
+        object.__setattr__(self, "segments", tuple(self.segments))
         if not self.segments:
             raise RowError(f"{where}segments: at least one segment is needed")
-        for i in range(1, len(self.segments)):
-            prev, cur = self.segments[i - 1], self.segments[i]
-            if cur.start <= prev.end:
-                raise RowError(
-                    f"{where}segments[{i}].x[0] = {cur.start}: overlaps segment {i - 1}, "
-                    f"which ends at x = {prev.end}"
-                )
+        i = first_overlap(self.segments)
+        if i is not None:
+            raise RowError(f"{where}segments[{i}].x[0] = {overlap_problem(self.segments, i)}")
 
     @property
     def start(self) -> float:
@@ -163,35 +194,49 @@ class Row:
 
     def gaps(self) -> list[tuple[float, float]]:
         """[m] the ``(start, end)`` of each gap between consecutive segments."""
-        return [(a.end, b.start) for a, b in zip(self.segments, self.segments[1:])]
+        return [(a.end, b.start) for a, b in pairwise(self.segments)]
+
+    @cached_property
+    def _starts(self) -> FloatArray:
+        return np.array([s.start for s in self.segments])
+
+    @cached_property
+    def _ends(self) -> FloatArray:
+        return np.array([s.end for s in self.segments])
+
+    @cached_property
+    def _points(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """All segments' ``(x, lower, upper)`` concatenated; ``x`` is strictly increasing because
+        segments do not overlap, so one ``np.interp`` serves every segment."""
+        segs = self.segments
+        return (
+            np.concatenate([s.x for s in segs]),
+            np.concatenate([s.lower for s in segs]),
+            np.concatenate([s.upper for s in segs]),
+        )
 
     def segment_index(self, x: ArrayLike) -> NDArray[np.intp]:
         """Index of the segment containing each ``x`` (ends included), ``-1`` where there are no
         vines. Shape of ``x``."""
         xs = np.asarray(x, dtype=float)
-        starts = np.array([s.start for s in self.segments])
-        ends = np.array([s.end for s in self.segments])
-        idx = np.searchsorted(starts, xs, side="right") - 1
+        idx = np.searchsorted(self._starts, xs, side="right") - 1
         safe = np.clip(idx, 0, len(self.segments) - 1)
-        inside = (idx >= 0) & (xs <= ends[safe])
+        inside = (idx >= 0) & (xs <= self._ends[safe])
         return np.where(inside, safe, -1)
 
     def band(self, x: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """``(lower, upper)`` [m] foliage boundaries at each ``x``; NaN where there are no vines."""
+        """``(lower, upper)`` [m] foliage boundaries at each ``x``; NaN where there are no vines.
+        Both have the shape of ``x``."""
         xs = np.asarray(x, dtype=float)
-        idx = self.segment_index(xs)
-        lower = np.full(xs.shape, np.nan)
-        upper = np.full(xs.shape, np.nan)
-        for i, seg in enumerate(self.segments):
-            m = idx == i
-            if np.any(m):
-                lower[m] = seg.lower_at(xs[m])
-                upper[m] = seg.upper_at(xs[m])
+        gap = self.segment_index(xs) < 0
+        x_all, lower_all, upper_all = self._points
+        lower = np.where(gap, np.nan, np.interp(xs, x_all, lower_all))
+        upper = np.where(gap, np.nan, np.interp(xs, x_all, upper_all))
         return lower, upper
 
     def contains(self, x: ArrayLike, z: ArrayLike) -> NDArray[np.bool_]:
         """True where the point ``(x, z)`` [m] lies inside the foliage band (boundaries
-        included)."""
+        included). ``x`` and ``z`` broadcast together."""
         lower, upper = self.band(x)
         zs = np.asarray(z, dtype=float)
         with np.errstate(invalid="ignore"):

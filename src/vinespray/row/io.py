@@ -1,0 +1,445 @@
+"""Row files: read and write a :class:`~vinespray.row.model.Row` as YAML or CSV.
+
+YAML, version 1 (heights [m] above the ground, ``x`` [m] along the row)::
+
+    version: 1                  # optional; other versions are rejected
+    name: demo-row              # optional, free text
+    segments:                   # required, at least one, in order along the row
+      - x:     [0.0, 0.6, 1.2]  # strictly increasing, >= 0, at least 2 points
+        lower: [0.5, 0.45, 0.5] # lower foliage boundary, >= 0
+        upper: [1.2, 1.45, 1.3] # upper foliage boundary, > lower at every point
+
+CSV: optional ``#`` comment lines and blank lines, then the header ``segment,x,lower,upper`` and
+one point per line. ``segment`` is the index (0, 1, 2, ...) grouping the points of a segment, in
+order. A comment line ``# name: <text>`` before the header gives the row's name.
+
+Every problem (unreadable file, syntax error, wrong type, NaN, bad geometry) raises
+:class:`~vinespray.errors.RowError` with a one-line message naming the file, the place (segment,
+field and index, or the CSV line) and the value. Files are written atomically, numbers with
+``repr`` precision, so ``load_row(save_row(row))`` gives back exactly ``row``.
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+import os
+import re
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from vinespray.errors import RowError
+from vinespray.io_util import atomic_write
+from vinespray.row.model import (
+    Row,
+    first_overlap,
+    make_segment,
+    overlap_problem,
+    point_problem,
+)
+
+FORMAT_VERSION = 1
+CSV_HEADER = ("segment", "x", "lower", "upper")
+YAML_SUFFIXES = (".yaml", ".yml")
+CSV_SUFFIXES = (".csv",)
+_TOP_KEYS = ("version", "name", "segments")
+_SEGMENT_KEYS = ("x", "lower", "upper")
+_NAME_DIRECTIVE = "name:"
+_MAX_REPR = 60
+
+# ASCII decimal numbers only: no "nan", "inf", underscores or non-ASCII digits.
+_CSV_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_CSV_INDEX = re.compile(r"[0-9]+")
+
+
+def _show(value: Any) -> str:
+    """A short, one-line picture of ``value`` for an error message.
+
+    Containers are described, not printed: YAML aliases can make a small file parse into a
+    structure whose ``repr`` is huge.
+    """
+    if value is None or isinstance(value, bool | float | np.floating | datetime.date):
+        return repr(value)
+    if isinstance(value, int | np.integer):
+        number = int(value)
+        return repr(number) if abs(number) < 10**30 else "a very large integer"
+    if isinstance(value, str | bytes):
+        text = repr(value[: _MAX_REPR + 1])
+        return text if len(text) <= _MAX_REPR else text[: _MAX_REPR - 3] + "..."
+    if isinstance(value, list | tuple):
+        return f"a list of {len(value)} items"
+    if isinstance(value, Mapping):
+        return f"a mapping of {len(value)} keys"
+    return f"a {type(value).__name__}"
+
+
+def _prefix(source: str | None) -> str:
+    return f"{source}: " if source else ""
+
+
+# ---------------------------------------------------------------------------------------- YAML
+
+
+class _RowLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, stricter about duplicate keys and reading YAML 1.2 floats.
+
+    Plain ``1e3`` is a float in YAML 1.2 but a string in PyYAML's YAML 1.1 rules; here it is a
+    float. Quoted ``"1e3"`` stays a string (and is rejected as a number).
+    """
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                duplicate = key in seen
+            except TypeError:  # unhashable: the base class reports it
+                continue
+            if duplicate:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping",
+                    node.start_mark,
+                    f"found duplicate key {_show(key)}",
+                    key_node.start_mark,
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+class _RowDumper(yaml.SafeDumper):
+    """PyYAML's safe dumper, quoting the strings that :class:`_RowLoader` would read as floats."""
+
+
+_YAML12_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+for _cls in (_RowLoader, _RowDumper):
+    _cls.yaml_implicit_resolvers = {
+        k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()
+    }
+    _cls.add_implicit_resolver("tag:yaml.org,2002:float", _YAML12_FLOAT, list("-+0123456789"))
+
+
+def _yaml_error(path: str, exc: Exception) -> RowError:
+    mark = getattr(exc, "problem_mark", None)
+    problem = getattr(exc, "problem", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    what = problem if problem else type(exc).__name__
+    if not problem and str(exc):
+        what = str(exc)
+    return RowError(f"{path}: {where}invalid YAML: {' '.join(str(what).split())}")
+
+
+def _number(value: Any, where: str) -> float:
+    """A YAML number as a finite float; bools, strings and everything else are rejected."""
+    if isinstance(value, bool | np.bool_) or not isinstance(
+        value, int | float | np.integer | np.floating
+    ):
+        raise RowError(f"{where} = {_show(value)}: expected a number")
+    try:
+        out = float(value)
+    except OverflowError:
+        raise RowError(f"{where} = {_show(value)}: must be a finite number") from None
+    if not math.isfinite(out):
+        raise RowError(f"{where} = {out}: must be a finite number")
+    return out
+
+
+def _numbers(values: Any, where: str) -> list[float]:
+    if isinstance(values, np.ndarray) and values.ndim == 1:
+        values = values.tolist()
+    if not isinstance(values, list | tuple):
+        raise RowError(f"{where} = {_show(values)}: expected a list of numbers")
+    return [_number(v, f"{where}[{j}]") for j, v in enumerate(values)]
+
+
+def _check_keys(data: Mapping[Any, Any], known: tuple[str, ...], where: str) -> None:
+    for key in data:
+        if key not in known:
+            name = key if isinstance(key, str) else _show(key)
+            raise RowError(f"{where}{name}: unknown key (known keys: {', '.join(known)})")
+
+
+def parse_row(data: object, *, source: str | None = None) -> Row:
+    """Build a :class:`Row` from a parsed YAML mapping (``version``, ``name``, ``segments``).
+
+    ``source`` (usually the file name) starts every error message.
+    """
+    pre = _prefix(source)
+    if not isinstance(data, Mapping):
+        raise RowError(f"{pre}expected a mapping with a 'segments' list, got {_show(data)}")
+    _check_keys(data, _TOP_KEYS, pre)
+    if "version" in data:
+        version = data["version"]
+        if isinstance(version, bool) or version != FORMAT_VERSION:
+            raise RowError(
+                f"{pre}version = {_show(version)}: unsupported row file version "
+                f"(this vinespray reads version {FORMAT_VERSION})"
+            )
+    name = data.get("name")
+    if name is None:
+        name = ""
+    elif not isinstance(name, str):
+        raise RowError(f"{pre}name = {_show(name)}: expected a string (quote it)")
+    if "segments" not in data:
+        raise RowError(f"{pre}segments: missing (a list of at least one segment is needed)")
+    raw = data["segments"]
+    if not isinstance(raw, list | tuple):
+        raise RowError(f"{pre}segments = {_show(raw)}: expected a list of segments")
+    if not raw:
+        raise RowError(f"{pre}segments: empty, at least one segment is needed")
+    segments = []
+    for i, seg in enumerate(raw):
+        where = f"{pre}segments[{i}]"
+        if not isinstance(seg, Mapping):
+            raise RowError(f"{where} = {_show(seg)}: expected a mapping with x, lower, upper")
+        _check_keys(seg, _SEGMENT_KEYS, f"{where}.")
+        fields = {}
+        for key in _SEGMENT_KEYS:
+            if key not in seg:
+                raise RowError(f"{where}.{key}: missing")
+            fields[key] = _numbers(seg[key], f"{where}.{key}")
+        segments.append(make_segment(**fields, index=i, source=source))
+    return Row(segments=tuple(segments), name=name, source=source)
+
+
+def row_to_mapping(row: Row) -> dict[str, Any]:
+    """The row as plain data (``version``, ``name``, ``segments``), the inverse of
+    :func:`parse_row`. Numbers are Python floats."""
+    return {
+        "version": FORMAT_VERSION,
+        "name": row.name,
+        "segments": [
+            {key: [float(v) for v in getattr(seg, key)] for key in _SEGMENT_KEYS}
+            for seg in row.segments
+        ],
+    }
+
+
+def _comment_lines(comment: str | None) -> list[str]:
+    if not comment:
+        return []
+    return [f"# {line}".rstrip() for line in comment.splitlines()]
+
+
+def _yaml_text(row: Row, comment: str | None) -> str:
+    data = row_to_mapping(row)
+    for allow_unicode in (True, False):
+        body = yaml.dump(
+            data,
+            Dumper=_RowDumper,
+            sort_keys=False,
+            default_flow_style=None,
+            allow_unicode=allow_unicode,
+            width=1 << 30,
+        )
+        # PyYAML writes some line-break characters (U+0085) unescaped when allowed to write
+        # Unicode, and they read back as spaces; then the name is written all escaped.
+        if yaml.load(body, Loader=_RowLoader)["name"] == row.name:
+            break
+    return "".join(f"{line}\n" for line in _comment_lines(comment)) + body
+
+
+# ----------------------------------------------------------------------------------------- CSV
+
+
+def _csv_number(text: str, where: str) -> float:
+    if _CSV_NUMBER.fullmatch(text):
+        out = float(text)
+        if math.isfinite(out):
+            return out
+        raise RowError(f"{where} = {_show(text)}: must be a finite number")
+    try:
+        not_finite = not math.isfinite(float(text))
+    except ValueError:
+        not_finite = False
+    what = "must be a finite number" if not_finite else "expected a number"
+    raise RowError(f"{where} = {_show(text)}: {what}")
+
+
+def _parse_csv(text: str, source: str) -> Row:
+    name = ""
+    name_line = 0
+    header_seen = False
+    # per segment: its points and the file line of each
+    groups: list[tuple[list[list[float]], list[int]]] = []
+    for number, raw in enumerate(text.split("\n"), start=1):
+        line = raw.removesuffix("\r")
+        stripped = line.strip()
+        at = f"{source}: line {number}"
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            body = stripped[1:].strip()
+            if not header_seen and body.startswith(_NAME_DIRECTIVE):
+                if name_line:
+                    raise RowError(f"{at}: name given twice (first on line {name_line})")
+                name_line = number
+                name = line.split(_NAME_DIRECTIVE, 1)[1].removeprefix(" ")
+            continue
+        cells = [c.strip() for c in line.split(",")]
+        if not header_seen:
+            if tuple(cells) != CSV_HEADER:
+                raise RowError(f"{at}: header = {_show(line)}: expected {','.join(CSV_HEADER)}")
+            header_seen = True
+            continue
+        if len(cells) != len(CSV_HEADER):
+            raise RowError(
+                f"{at}: has {len(cells)} values, expected {len(CSV_HEADER)} "
+                f"({','.join(CSV_HEADER)})"
+            )
+        index_text = cells[0]
+        expected = [len(groups) - 1, len(groups)] if groups else [0]
+        if not _CSV_INDEX.fullmatch(index_text) or int(index_text) not in expected:
+            allowed = " or ".join(map(str, expected))
+            raise RowError(
+                f"{at}: segment = {_show(index_text)}: expected {allowed} "
+                "(segments are numbered 0, 1, 2, ... in order)"
+            )
+        point = [
+            _csv_number(cell, f"{at}: {key}")
+            for key, cell in zip(CSV_HEADER[1:], cells[1:], strict=True)
+        ]
+        if int(index_text) == len(groups):
+            groups.append(([], []))
+        groups[-1][0].append(point)
+        groups[-1][1].append(number)
+    if not header_seen:
+        raise RowError(f"{source}: no header line {','.join(CSV_HEADER)} (empty file?)")
+    if not groups:
+        raise RowError(f"{source}: no points after the header, at least one segment is needed")
+    segments = []
+    for i, (points, lines) in enumerate(groups):
+        arr = np.array(points, dtype=float)
+        x, lower, upper = arr[:, 0], arr[:, 1], arr[:, 2]
+        if x.size < 2:
+            raise RowError(
+                f"{source}: line {lines[0]}: segments[{i}] has 1 point, at least 2 are needed"
+            )
+        problem = point_problem(x, lower, upper)
+        if problem is not None:
+            key, j, what = problem
+            raise RowError(f"{source}: line {lines[j]}: segments[{i}].{key}[{j}] = {what}")
+        segments.append(make_segment(x, lower, upper, index=i, source=source))
+    i_bad = first_overlap(tuple(segments))
+    if i_bad is not None:
+        raise RowError(
+            f"{source}: line {groups[i_bad][1][0]}: segments[{i_bad}].x[0] = "
+            f"{overlap_problem(tuple(segments), i_bad)}"
+        )
+    return Row(segments=tuple(segments), name=name, source=source)
+
+
+def _csv_text(row: Row, comment: str | None, source: str) -> str:
+    if "\n" in row.name or "\r" in row.name:
+        raise RowError(f"{source}: name = {_show(row.name)}: a CSV row name must be one line")
+    lines = _comment_lines(comment)
+    for line in lines:
+        if line[1:].strip().startswith(_NAME_DIRECTIVE):
+            raise RowError(
+                f"{source}: comment line {_show(line)} would read as the row's name; reword it"
+            )
+    if row.name:
+        lines.append(f"# {_NAME_DIRECTIVE} {row.name}")
+    lines.append(",".join(CSV_HEADER))
+    for i, seg in enumerate(row.segments):
+        for x, lo, up in zip(seg.x, seg.lower, seg.upper, strict=True):
+            lines.append(f"{i},{float(x)!r},{float(lo)!r},{float(up)!r}")
+    return "".join(f"{line}\n" for line in lines)
+
+
+def read_row_csv(path: str | os.PathLike[str]) -> Row:
+    """Load a row from a CSV file (see the module docstring for the format)."""
+    source = str(path)
+    return _parse_csv(_read_text(path), source)
+
+
+def write_row_csv(row: Row, path: str | os.PathLike[str], *, comment: str | None = None) -> None:
+    """Write ``row`` as CSV, atomically; ``comment`` becomes ``#`` lines at the top."""
+    _write_bytes(path, _csv_text(row, comment, str(path)))
+
+
+# ------------------------------------------------------------------------------- files, suffix
+
+
+def _read_text(path: str | os.PathLike[str]) -> str:
+    source = str(path)
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise RowError(f"{source}: no such file") from None
+    except IsADirectoryError:
+        raise RowError(f"{source}: is a directory, not a row file") from None
+    except OSError as exc:
+        raise RowError(f"{source}: cannot read: {exc.strerror or exc}") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise RowError(f"{source}: byte {exc.start}: not UTF-8 text") from None
+
+
+def _write_bytes(path: str | os.PathLike[str], text: str) -> None:
+    try:
+        data = text.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raise RowError(f"{path}: cannot be written as UTF-8: {exc.reason}") from None
+    with atomic_write(path, mode="wb") as fh:
+        fh.write(data)
+
+
+def _kind(path: str | os.PathLike[str]) -> str:
+    suffix = Path(path).suffix.lower()
+    if suffix in YAML_SUFFIXES:
+        return "yaml"
+    if suffix in CSV_SUFFIXES:
+        return "csv"
+    known = ", ".join(YAML_SUFFIXES + CSV_SUFFIXES)
+    raise RowError(f"{path}: unknown row file type {suffix!r} (expected {known})")
+
+
+def parse_row_yaml(text: str, *, source: str) -> Row:
+    """Build a row from YAML text; ``source`` names it in error messages."""
+    try:
+        data = yaml.load(text, Loader=_RowLoader)  # a SafeLoader subclass
+    except RecursionError:
+        raise RowError(f"{source}: invalid YAML: nested too deeply") from None
+    except Exception as exc:  # PyYAML raises YAMLError but also ValueError etc. on bad input
+        raise _yaml_error(source, exc) from None
+    if data is None:
+        raise RowError(f"{source}: empty row file (expected a mapping with 'segments')")
+    return parse_row(data, source=source)
+
+
+def load_row(path: str | os.PathLike[str]) -> Row:
+    """Load a row file, YAML (``.yaml``/``.yml``) or CSV (``.csv``) by its suffix."""
+    kind = _kind(path)
+    if kind == "csv":
+        return read_row_csv(path)
+    return parse_row_yaml(_read_text(path), source=str(path))
+
+
+def save_row(row: Row, path: str | os.PathLike[str], *, comment: str | None = None) -> None:
+    """Write ``row`` atomically as YAML or CSV (by suffix); ``comment`` becomes ``#`` lines at
+    the top. Numbers keep full precision: :func:`load_row` gives back an equal row."""
+    kind = _kind(path)
+    if kind == "csv":
+        write_row_csv(row, path, comment=comment)
+    else:
+        _write_bytes(path, _yaml_text(row, comment))
+
+
+__all__ = [
+    "CSV_HEADER",
+    "FORMAT_VERSION",
+    "load_row",
+    "parse_row",
+    "parse_row_yaml",
+    "read_row_csv",
+    "row_to_mapping",
+    "save_row",
+    "write_row_csv",
+]
