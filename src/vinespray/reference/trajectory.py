@@ -1,0 +1,120 @@
+"""Constant-speed time parametrisation of a spray path, evaluated fast (MPC reference).
+
+The spray frame moves along the path's edges at one constant speed; the time at each vertex is
+the path length up to it divided by the speed. Every query is a vectorised ``np.interp`` or
+``np.searchsorted`` on arrays computed once, so it costs microseconds per call.
+
+Outside ``[0, duration]`` the reference holds still: before 0 at the first vertex, after the
+duration at the last one, with zero velocity and the pump off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vinespray.reference.config import ReferenceConfig
+from vinespray.reference.pattern import SprayPath
+from vinespray.schema import require
+
+FloatArray = NDArray[np.float64]
+
+
+class LawnmowerReference:
+    """The reference trajectory of the spray frame ``[p_Sx, p_Sz]`` [m] in the row plane.
+
+    Attributes (read-only arrays):
+
+    - ``vertices`` ``(M, 2)`` [m] path vertices, ``M >= 2``
+    - ``times`` ``(M,)`` [s] time at each vertex, ``times[0] = 0``, strictly increasing
+    - ``pump_on_edge`` ``(M-1,)`` bool, pump state along each edge
+    - ``segment_of_edge`` ``(M-1,)`` int, row segment of each edge, -1 for gaps and lead-in
+    - ``speed`` [m/s], ``duration`` [s], ``length`` [m]
+    - ``config``: the settings that made it (None when built from a bare path)
+
+    Edge ``i`` covers the times ``[times[i], times[i+1])``; at ``t = duration`` the last edge.
+    """
+
+    def __init__(
+        self, path: SprayPath, *, speed: float, config: ReferenceConfig | None = None
+    ) -> None:
+        require(bool(np.isfinite(speed)) and speed > 0.0, "speed", speed, "must be positive")
+        vertices = np.array(path.vertices, dtype=float)
+        require(
+            vertices.ndim == 2 and vertices.shape[0] >= 2 and vertices.shape[1] == 2,
+            "vertices.shape",
+            vertices.shape,
+            "expected (M, 2) with M >= 2",
+        )
+        edges = np.diff(vertices, axis=0)
+        edge_length = np.hypot(edges[:, 0], edges[:, 1])
+        j = int(np.argmin(edge_length > 0.0))
+        require(
+            bool(edge_length[j] > 0.0),
+            f"vertices[{j + 1}]",
+            vertices[j + 1].tolist(),
+            "repeats the vertex before it (zero-length edge)",
+        )
+        for name in ("pump_on_edge", "segment_of_edge"):
+            shape = np.shape(getattr(path, name))
+            require(shape == edge_length.shape, f"{name}.shape", shape, "expected (M-1,)")
+        times = np.concatenate([[0.0], np.cumsum(edge_length)]) / speed
+        self.speed = float(speed)
+        self.config = config
+        self.vertices = vertices
+        self.times = times
+        self.pump_on_edge = np.array(path.pump_on_edge, dtype=bool)
+        self.segment_of_edge = np.array(path.segment_of_edge, dtype=np.intp)
+        self.length = float(np.sum(edge_length))
+        self.duration = float(times[-1])
+        # per edge [m/s]; the same speed on every edge, the direction of the edge
+        self._edge_velocity = edges / np.diff(times)[:, None]
+        self._x = np.ascontiguousarray(vertices[:, 0])
+        self._z = np.ascontiguousarray(vertices[:, 1])
+        self._last_edge = vertices.shape[0] - 2
+        for arr in (self.vertices, self.times, self.pump_on_edge, self.segment_of_edge):
+            arr.setflags(write=False)
+
+    def __repr__(self) -> str:
+        return (
+            f"LawnmowerReference({self.vertices.shape[0]} vertices, length {self.length:.3f} m, "
+            f"duration {self.duration:.3f} s, speed {self.speed} m/s)"
+        )
+
+    def edge_index(self, t: ArrayLike) -> NDArray[np.intp]:
+        """Index of the edge active at each time ``t`` [s] (clamped to the first and last edge
+        outside ``[0, duration]``). Shape of ``t``."""
+        idx = np.searchsorted(self.times, t, side="right") - 1
+        return np.clip(idx, 0, self._last_edge)
+
+    def position(self, t: ArrayLike) -> FloatArray:
+        """[m] ``[p_Sx, p_Sz]`` at time ``t`` [s]: ``(2,)`` for a scalar, ``t.shape + (2,)``
+        for an array (e.g. ``(K, 2)``). Holds the first/last vertex outside ``[0, duration]``."""
+        ts = np.asarray(t, dtype=float)
+        out = np.empty((*ts.shape, 2))
+        out[..., 0] = np.interp(ts, self.times, self._x)
+        out[..., 1] = np.interp(ts, self.times, self._z)
+        return out
+
+    def velocity(self, t: ArrayLike) -> FloatArray:
+        """[m/s] ``[v_Sx, v_Sz]`` at time ``t`` [s], shapes as :meth:`position`; the velocity of
+        the active edge, zero outside ``[0, duration]``, NaN for NaN times."""
+        ts = np.asarray(t, dtype=float)
+        out = self._edge_velocity[self.edge_index(ts)]
+        inside = (ts >= 0.0) & (ts <= self.duration)  # False for NaN
+        if not inside.all():
+            held = np.where(np.isnan(ts), np.nan, 0.0)[..., None]
+            out = np.where(inside[..., None], out, held)
+        return out
+
+    def pump(self, t: ArrayLike) -> NDArray[np.bool_] | bool:
+        """Pump state at time ``t`` [s]: a bool for a scalar, else a bool array of ``t``'s
+        shape. Off outside ``[0, duration]``."""
+        ts = np.asarray(t, dtype=float)
+        on = self.pump_on_edge[self.edge_index(ts)] & (ts >= 0.0) & (ts <= self.duration)
+        return bool(on) if on.ndim == 0 else on
+
+    def window(self, t0: float, n: int, dt: float) -> FloatArray:
+        """``(n, 2)`` [m] desired positions at ``t0 + dt * k`` [s] for ``k = 1..n`` (the MPC's
+        ``y_ref`` over its horizon); held at the ends like :meth:`position`."""
+        return self.position(t0 + dt * np.arange(1, n + 1))
