@@ -1,0 +1,387 @@
+"""The task-space MPC (paper section 2.2, eq. 2-12), solved exactly and fast.
+
+Over ``x(1..N)``, ``y(1..N)``, ``u(0..N-1)`` it minimises::
+
+    W_y sum_k ||y(k) - y_d(k)||^2 + sum_k ||diag(w_u) u(k)||^2 + sum_k (w_pAx p_Ax(k))^2
+
+subject to the double-integrator dynamics from ``x(0) = x0``, hard input bounds and state bounds
+(soft with an exact L1 penalty, see :class:`~vinespray.mpc.config.MPCConfig`).
+
+How it is fast: the x axis (``a_Bx``, ``a_Ax``) and the z axis (``a_Sz``) do not interact, so each
+is a separate condensed QP in its inputs only. Its Hessian is constant, so at construction the
+unconstrained optimum is turned into a gain (one mat-vec per solve maps ``(x0, y_ref)`` to the
+whole trajectory) and the bounded rows' response to their multipliers, ``D = S H^-1 S'``, is
+precomputed. A solve computes the unconstrained trajectory and checks every bound; in the common
+case nothing is violated and that is the exact answer. Otherwise the dual active-set method of
+:mod:`vinespray.mpc.active_set` runs on the axis that needs it, warm started from the previous
+solve's active set shifted by one step, and ends with an exact solve on the final active set.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from vinespray.errors import SolverError, VinesprayError
+from vinespray.mpc.active_set import ActiveSetResult, DualActiveSet, Guess, SolveStatus
+from vinespray.mpc.config import MPCConfig
+from vinespray.mpc.model import prediction_matrices, rollout_channels
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+# The stacked trajectory Z (9, N), grouped by axis: the x axis' rows a_Bx, a_Ax (inputs at steps
+# 0..N-1), p_Bx, p_Ax, v_Bx, v_Ax (states at 1..N), then the z axis' rows a_Sz, p_Sz, v_Sz.
+_AXES = ((0, 1), (2,))  # channels (0 base x, 1 arm x, 2 spray z) of the x and the z axis
+_U_ROWS = np.array([0, 1, 6])  # Z rows of u = [a_Bx, a_Ax, a_Sz]
+_X_ROWS = np.array([2, 3, 7, 4, 5, 8])  # Z rows of x = [p_Bx, p_Ax, p_Sz, v_Bx, v_Ax, v_Sz]
+_DENSE_GAIN_MAX_ENTRIES = 600_000  # above this, per-axis input gains and a rollout
+
+
+class MPCInputError(VinesprayError, ValueError):
+    """``x0`` or ``y_ref`` given to :meth:`TaskSpaceMPC.solve` has a wrong shape or value."""
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """One MPC solve (in the spirit of ``qpsolvers.Solution``).
+
+    Arrays: ``u`` (N, 3) inputs [m/s^2] at steps ``0..N-1``; ``x`` (N+1, 6) states at steps
+    ``0..N`` (``x[0]`` is ``x0``); ``y`` (N, 2) outputs ``[p_Sx, p_Sz]`` [m] at steps ``1..N``.
+    ``objective`` is the criterion of eq. 8 (without the penalty of softened state bounds);
+    ``slack_max`` [m or m/s] the largest state-bound violation (0 when every state bound holds);
+    ``n_active`` the number of bounds in the solution's active set; ``iterations`` the dual
+    active-set steps taken (0 when the unconstrained optimum or the warm-started guess was it).
+
+    ``active_u`` (N, 3) and ``active_x`` (N, 6) (aligned with ``x[1:]``) mark the bounds:
+    ``-1``/``+1`` on the lower/upper bound, ``-2``/``+2`` beyond it (a softened state bound),
+    ``0`` free. ``dual_u``, ``dual_x`` (same shapes) are the multipliers: the derivative of the
+    optimal criterion with respect to the active bound's value (0 where free,
+    ``+-state_penalty`` where softened). These four are computed on first access.
+    """
+
+    u: FloatArray
+    x: FloatArray
+    y: FloatArray
+    status: SolveStatus
+    iterations: int
+    solve_time_s: float
+    objective: float
+    slack_max: float
+    n_active: int
+    _bounds: tuple[tuple[int, ActiveSetResult], ...] = field(default=(), repr=False)
+
+    @property
+    def found(self) -> bool:
+        """True when the solve ended optimal."""
+        return self.status is SolveStatus.OPTIMAL
+
+    @cached_property
+    def _codes_duals(self) -> tuple[NDArray[np.int8], FloatArray]:
+        n = self.u.shape[0]
+        codes = np.zeros(9 * n, dtype=np.int8)
+        duals = np.zeros(9 * n)
+        for first, res in self._bounds:
+            codes[first + res.active] = -res.side
+            duals[first + res.active] = res.mu_active
+            codes[first + res.saturated] = -2 * res.saturated_side
+            duals[first + res.saturated] = res.mu_saturated
+        return codes.reshape(9, n), duals.reshape(9, n)
+
+    @property
+    def active_u(self) -> NDArray[np.int8]:
+        """(N, 3) bound codes of ``u``."""
+        return self._codes_duals[0][_U_ROWS].T
+
+    @property
+    def active_x(self) -> NDArray[np.int8]:
+        """(N, 6) bound codes of ``x[1:]``."""
+        return self._codes_duals[0][_X_ROWS].T
+
+    @property
+    def dual_u(self) -> FloatArray:
+        """(N, 3) multipliers of the bounds of ``u``."""
+        return self._codes_duals[1][_U_ROWS].T
+
+    @property
+    def dual_x(self) -> FloatArray:
+        """(N, 6) multipliers of the bounds of ``x[1:]``."""
+        return self._codes_duals[1][_X_ROWS].T
+
+
+class _Axis:
+    """Condensed QP of one axis. Its inputs ``U`` are its channels' accelerations, stacked; its
+    rows ``v`` (3 nc N) are its slice of Z: accelerations, positions, velocities per channel."""
+
+    def __init__(self, cfg: MPCConfig, channels: tuple[int, ...], first_row: int, tol: float):
+        n_steps, dt = cfg.horizon, cfg.dt
+        nc = len(channels)
+        n = nc * n_steps
+        phi_p, phi_v = prediction_matrices(n_steps, dt)
+        w_u = np.asarray(cfg.w_accel)[list(channels)]
+        w_p = np.array([cfg.w_arm_offset if c == 1 else 0.0 for c in channels])
+        # theta = [p0 (nc), v0 (nc), r (N)]; rows v = s_u U + s_theta theta.
+        self.n_theta = 2 * nc + n_steps
+        eye = np.eye(n_steps)
+        s_u = np.zeros((3 * n, n))
+        s_theta = np.zeros((3 * n, self.n_theta))
+        for i in range(nc):
+            cols = slice(i * n_steps, (i + 1) * n_steps)
+            for kind, phi in enumerate((eye, phi_p, phi_v)):
+                rows = slice((kind * nc + i) * n_steps, (kind * nc + i + 1) * n_steps)
+                s_u[rows, cols] = phi
+                if kind == 1:
+                    s_theta[rows, i] = 1.0
+                    s_theta[rows, nc + i] = dt * np.arange(1, n_steps + 1)
+                elif kind == 2:
+                    s_theta[rows, nc + i] = 1.0
+        pos = slice(nc * n_steps, 2 * nc * n_steps)
+        # Criterion J = W_y |E v_pos - r|^2 + |w_u a|^2 + |w_p p|^2 with E summing the channels.
+        sum_ch = np.hstack([eye] * nc)
+        e_u = sum_ch @ s_u[pos]
+        e_theta = sum_ch @ s_theta[pos]
+        e_theta[:, 2 * nc :] -= eye
+        hess = cfg.w_track * (e_u.T @ e_u)
+        lin = cfg.w_track * (e_u.T @ e_theta)
+        for i in range(nc):
+            blk = slice(i * n_steps, (i + 1) * n_steps)
+            p_rows = slice((nc + i) * n_steps, (nc + i + 1) * n_steps)
+            hess[blk, blk] += w_u[i] ** 2 * eye
+            hess += w_p[i] ** 2 * (s_u[p_rows].T @ s_u[p_rows])
+            lin += w_p[i] ** 2 * (s_u[p_rows].T @ s_theta[p_rows])
+        # J = U' hess U + 2 U' lin theta + const, so H = 2 hess and U_unc = -hess^-1 lin theta.
+        chol = scipy.linalg.cholesky(hess, lower=True)
+        self.gain_u = -scipy.linalg.cho_solve((chol, True), lin)  # (n, n_theta)
+        self.gain_v = s_u @ self.gain_u + s_theta  # (3n, n_theta): rows at the optimum
+        # D = S H^-1 S' = W'W / 2 with W = L^-1 S'.
+        w = scipy.linalg.solve_triangular(chol, s_u.T, lower=True)
+        d = 0.5 * (w.T @ w)
+        lows = np.array([*cfg.u_min, *cfg.x_min])
+        highs = np.array([*cfg.u_max, *cfg.x_max])
+        kinds = [(kind, c) for kind in range(3) for c in channels]
+        # Index into [u_min, x_min] of each block: a_c -> c, p_c -> 3 + c, v_c -> 6 + c.
+        where = np.array([3 * kind + c for kind, c in kinds])
+        lo = np.repeat(lows[where], n_steps)
+        hi = np.repeat(highs[where], n_steps)
+        rho = np.repeat(
+            [math.inf if kind == 0 else cfg.state_penalty for kind, _ in kinds], n_steps
+        )
+        self.qp = DualActiveSet(d, lo, hi, rho, tol=tol, max_iter=cfg.max_iter)
+        self.channels = channels
+        self.n_steps = n_steps
+        self.rows = slice(first_row * n_steps, (first_row + 3 * nc) * n_steps)
+        # Columns of theta_all = [x0 (6), y_ref.ravel() (2N)] making this axis' theta.
+        ref_col = 0 if channels[0] != 2 else 1
+        self.theta_cols = np.concatenate(
+            [list(channels), [3 + c for c in channels], 6 + ref_col + 2 * np.arange(n_steps)]
+        ).astype(np.intp)
+        self.warm: ActiveSetResult | None = None
+
+    def warm_guess(self) -> Guess | None:
+        """The previous active and saturated sets shifted one step earlier. A bound active at
+        the last step is guessed active at the new last step too (the usual end-of-horizon
+        pattern); a wrong guess costs one exact re-solve, never accuracy."""
+        prev = self.warm
+        if prev is None:
+            return None
+        n = self.n_steps
+        step = prev.active % n
+        last = step == n - 1
+        keep = step != 0
+        active = np.concatenate((prev.active[keep] - 1, prev.active[last]))
+        side = np.concatenate((prev.side[keep], prev.side[last]))
+        saturated, saturated_side = prev.saturated, prev.saturated_side
+        if saturated.size:
+            keep = saturated % n != 0
+            saturated, saturated_side = saturated[keep] - 1, saturated_side[keep]
+        return Guess(active, side, saturated, saturated_side)
+
+
+class TaskSpaceMPC:
+    """The paper's task-space MPC for one configuration; keep it and call :meth:`solve`.
+
+    Construction factors the QP once (``O(N^3)``; for ``N = 400`` about a second and ~60 MB).
+    :meth:`solve` is cheap and warm starts from the previous solve (call :meth:`reset` to forget
+    it; a stale warm start only costs iterations, never accuracy).
+
+    A failed solve (iteration limit, numerical trouble, or an infeasible problem when the state
+    bounds are hard) raises :class:`~vinespray.errors.SolverError` whose ``problem`` holds
+    ``x0``, ``y_ref``, ``status`` and ``iterations``; with ``check=False`` the
+    :class:`Solution` is returned instead, with ``found`` False and its status.
+    """
+
+    def __init__(self, cfg: MPCConfig | None = None, *, tol: float = 1e-9) -> None:
+        self.cfg = cfg if cfg is not None else MPCConfig()
+        cfg = self.cfg
+        n = cfg.horizon
+        self.tol = tol
+        self._axes = (_Axis(cfg, _AXES[0], 0, tol), _Axis(cfg, _AXES[1], 6, tol))
+        n_theta = 6 + 2 * n
+        self._dense = 9 * n * n_theta <= _DENSE_GAIN_MAX_ENTRIES
+        if self._dense:
+            # Z.ravel() = gain @ [x0, y_ref.ravel()]: the whole unconstrained trajectory.
+            gain = np.zeros((9 * n, n_theta))
+            for ax in self._axes:
+                gain[ax.rows.start : ax.rows.stop, ax.theta_cols] = ax.gain_v
+            self._gain = gain
+        self._lo = np.concatenate([ax.qp.lo for ax in self._axes])
+        self._hi = np.concatenate([ax.qp.hi for ax in self._axes])
+        weight = np.zeros((9, n))
+        weight[_U_ROWS] = np.square(np.asarray(cfg.w_accel))[:, None]
+        weight[_X_ROWS[1]] = cfg.w_arm_offset**2
+        self._weight = weight.reshape(-1)
+
+    # -- public --------------------------------------------------------------------------------
+
+    @property
+    def horizon(self) -> int:
+        """N, prediction steps."""
+        return self.cfg.horizon
+
+    def reset(self) -> None:
+        """Forget the warm start."""
+        for ax in self._axes:
+            ax.warm = None
+
+    def solve(
+        self, x0: ArrayLike, y_ref: ArrayLike, *, warm_start: bool = True, check: bool = True
+    ) -> Solution:
+        """Solve the MPC from state ``x0`` (6,) for the desired output ``y_ref`` (N, 2)
+        ``[p_Sx, p_Sz]`` [m] at steps ``1..N``.
+
+        Raises :class:`MPCInputError` for a wrong shape or a non-finite value, and
+        :class:`~vinespray.errors.SolverError` when the solve fails (unless ``check=False``).
+        """
+        t_start = time.perf_counter()
+        x0a, yra, theta = self._parse(x0, y_ref)
+        if self._dense:
+            z = self._gain @ theta
+        else:
+            z = np.concatenate([self._rollout_axis(ax, theta) for ax in self._axes])
+        viol = np.maximum(self._lo - z, z - self._hi)
+        if viol.max() <= self.tol:
+            for ax in self._axes:
+                ax.warm = None
+            return self._finish(z, x0a, yra, t_start, SolveStatus.OPTIMAL, 0, ())
+        return self._solve_constrained(z, viol, x0a, yra, t_start, warm_start, check)
+
+    # -- internals -----------------------------------------------------------------------------
+
+    def _parse(self, x0: ArrayLike, y_ref: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+        n = self.cfg.horizon
+        try:
+            x0a = np.asarray(x0, dtype=np.float64)
+            yra = np.asarray(y_ref, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise MPCInputError(f"x0/y_ref: expected arrays of numbers ({exc})") from None
+        if x0a.shape != (6,):
+            raise MPCInputError(f"x0: shape {x0a.shape}, expected (6,)")
+        if yra.shape != (n, 2):
+            raise MPCInputError(f"y_ref: shape {yra.shape}, expected ({n}, 2) for horizon {n}")
+        theta = np.concatenate((x0a, yra.reshape(-1)))
+        finite = np.isfinite(theta)
+        if not finite.all():
+            i = int(np.argmin(finite))
+            where = f"x0[{i}]" if i < 6 else f"y_ref[{(i - 6) // 2}, {(i - 6) % 2}]"
+            raise MPCInputError(f"{where} = {theta[i]}: must be finite")
+        return x0a, yra, theta
+
+    def _rollout_axis(self, ax: _Axis, theta: FloatArray) -> FloatArray:
+        """One axis' rows (3 nc N) at its unconstrained optimum: its inputs from the gain, the
+        states by integrating them (cheaper than a full-trajectory gain for long horizons)."""
+        th = theta[ax.theta_cols]
+        nc = len(ax.channels)
+        a = (ax.gain_u @ th).reshape(nc, ax.n_steps)
+        p, v = rollout_channels(th[:nc], th[nc : 2 * nc], a, self.cfg.dt)
+        return np.concatenate((a, p, v)).reshape(-1)
+
+    def _solve_constrained(
+        self,
+        z: FloatArray,
+        viol: FloatArray,
+        x0: FloatArray,
+        y_ref: FloatArray,
+        t_start: float,
+        warm_start: bool,
+        check: bool,
+    ) -> Solution:
+        results: list[tuple[_Axis, ActiveSetResult]] = []
+        status = SolveStatus.OPTIMAL
+        iterations = 0
+        for ax in self._axes:
+            if viol[ax.rows].max() <= self.tol:
+                ax.warm = None
+                continue
+            guess = ax.warm_guess() if warm_start else None
+            res = ax.qp.solve(z[ax.rows], guess=guess)
+            iterations += res.iterations
+            if res.status is not SolveStatus.OPTIMAL:
+                status = res.status
+            ax.warm = res if res.status is SolveStatus.OPTIMAL else None
+            results.append((ax, res))
+            z[ax.rows] = res.v
+        sol = self._finish(z, x0, y_ref, t_start, status, iterations, results)
+        if check and status is not SolveStatus.OPTIMAL:
+            raise SolverError(
+                f"MPC solve failed: {status.value} after {iterations} iterations",
+                problem={
+                    "x0": x0.copy(),
+                    "y_ref": y_ref.copy(),
+                    "status": status.value,
+                    "iterations": iterations,
+                },
+            )
+        return sol
+
+    def _finish(
+        self,
+        z: FloatArray,
+        x0: FloatArray,
+        y_ref: FloatArray,
+        t_start: float,
+        status: SolveStatus,
+        iterations: int,
+        results: Sequence[tuple[_Axis, ActiveSetResult]],
+    ) -> Solution:
+        n = self.cfg.horizon
+        zz = z.reshape(9, n)
+        x = np.empty((n + 1, 6))
+        x[0] = x0
+        x[1:] = zz[_X_ROWS].T
+        y = np.empty((n, 2))
+        np.add(zz[2], zz[3], out=y[:, 0])
+        y[:, 1] = zz[7]
+        e = y - y_ref
+        objective = float(self.cfg.w_track * np.vdot(e, e) + np.vdot(self._weight, z * z))
+        slack_max = 0.0
+        n_active = 0
+        bounds = []
+        for ax, res in results:
+            n_active += res.active.size + res.saturated.size
+            bounds.append((ax.rows.start, res))
+            if res.saturated.size:
+                zi = ax.rows.start + res.saturated
+                over = np.maximum(self._lo[zi] - z[zi], z[zi] - self._hi[zi])
+                slack_max = max(slack_max, float(over.max()))
+        return Solution(
+            u=zz[_U_ROWS].T,
+            x=x,
+            y=y,
+            status=status,
+            iterations=iterations,
+            solve_time_s=time.perf_counter() - t_start,
+            objective=objective,
+            slack_max=slack_max,
+            n_active=n_active,
+            _bounds=tuple(bounds),
+        )
