@@ -25,7 +25,8 @@ task's null space. With ``J`` (4, 7), task ``v`` (4,), posture velocity ``d`` (7
 bound, dropping bounds whose multiplier would turn negative, until all bounds hold; this ends in
 finitely many steps and proves P1 infeasible when a violated bound cannot be reached. P2 is a
 strictly convex box QP on the 7 x 7 normal matrix ``J^T J + w_p I``, solved by a primal
-active-set method started from the clipped unconstrained minimiser. ``ClarabelSolver``
+active-set method started from the clipped unconstrained minimiser (Newton steps through 4 x 4
+solves with the Woodbury identity). ``ClarabelSolver``
 ("clarabel") solves the same two problems with the Clarabel interior-point solver, as a reference.
 """
 
@@ -49,8 +50,12 @@ SATURATED = "saturated"
 
 _RESIDUAL_TOL = 1e-10  # [m/s, rad/s] J x = v holds to this for status "tracked"
 _BOUND_TOL = 1e-12  # [rad/s] a bound violated by more than this is added to the active set
-_RHO_EPS = 1e-9  # [-] a violated bound that moves less than this per unit multiplier is stuck
+_RHO_EPS = 1e-7  # [-] a violated bound that moves less than this per unit multiplier is stuck
 _RATE_EPS = 1e-14
+#: [-] exact tracking is given up when a squared pivot of J_F J_F^T falls below this times the
+#: trace of J J^T: the free joints then barely reach a task direction (near a singularity or the
+#: edge of the reachable set) and the equality solve would lose its accuracy.
+_CONDITION_FLOOR = 1e-8
 _PIVOT_FLOOR = 1e-14  # [-] relative floor of the Cholesky pivots of J_F J_F^T
 
 
@@ -90,27 +95,62 @@ def problem_data(
     }
 
 
-# --------------------------------------------------------------- 4 x 4 Cholesky, plain floats
+# --------------------------------------------------------------- 4 x 4 algebra, plain floats
+# A symmetric 4 x 4 matrix is a flat list of its lower triangle: 00, 10, 11, 20, 21, 22, 30, 31,
+# 32, 33. Plain Python floats beat numpy calls at this size.
 _Chol = tuple[float, float, float, float, float, float, float, float, float, float]
 
 
-def _cholesky4(m: list[list[float]], floor: float) -> _Chol:
-    """Cholesky factor of the symmetric positive (semi)definite 4 x 4 ``m`` (lower triangle).
+def _lower_triangle(m: list[list[float]]) -> list[float]:
+    return [
+        m[0][0],
+        m[1][0],
+        m[1][1],
+        m[2][0],
+        m[2][1],
+        m[2][2],
+        m[3][0],
+        m[3][1],
+        m[3][2],
+        m[3][3],
+    ]
+
+
+def _rank1(m: list[float], c: tuple[float, ...], sign: float) -> None:
+    """``m += sign * c c^T`` in place (``m`` a flat lower triangle)."""
+    c0, c1, c2, c3 = c[0] * sign, c[1] * sign, c[2] * sign, c[3] * sign
+    m[0] += c0 * c[0]
+    m[1] += c1 * c[0]
+    m[2] += c1 * c[1]
+    m[3] += c2 * c[0]
+    m[4] += c2 * c[1]
+    m[5] += c2 * c[2]
+    m[6] += c3 * c[0]
+    m[7] += c3 * c[1]
+    m[8] += c3 * c[2]
+    m[9] += c3 * c[3]
+
+
+def _cholesky4(m: list[float], floor: float, shift: float = 0.0) -> _Chol:
+    """Cholesky factor of ``m + shift I`` (flat lower triangles, row by row).
 
     Pivots are floored at ``floor`` > 0, so a rank-deficient ``m`` still gets a finite factor.
     """
-    m0, m1, m2, m3 = m
-    l00 = math.sqrt(max(m0[0], floor))
-    l10 = m1[0] / l00
-    l20 = m2[0] / l00
-    l30 = m3[0] / l00
-    l11 = math.sqrt(max(m1[1] - l10 * l10, floor))
-    l21 = (m2[1] - l20 * l10) / l11
-    l31 = (m3[1] - l30 * l10) / l11
-    l22 = math.sqrt(max(m2[2] - l20 * l20 - l21 * l21, floor))
-    l32 = (m3[2] - l30 * l20 - l31 * l21) / l22
-    l33 = math.sqrt(max(m3[3] - l30 * l30 - l31 * l31 - l32 * l32, floor))
+    l00 = math.sqrt(max(m[0] + shift, floor))
+    l10 = m[1] / l00
+    l20 = m[3] / l00
+    l30 = m[6] / l00
+    l11 = math.sqrt(max(m[2] + shift - l10 * l10, floor))
+    l21 = (m[4] - l20 * l10) / l11
+    l31 = (m[7] - l30 * l10) / l11
+    l22 = math.sqrt(max(m[5] + shift - l20 * l20 - l21 * l21, floor))
+    l32 = (m[8] - l30 * l20 - l31 * l21) / l22
+    l33 = math.sqrt(max(m[9] + shift - l30 * l30 - l31 * l31 - l32 * l32, floor))
     return (l00, l10, l11, l20, l21, l22, l30, l31, l32, l33)
+
+
+def _min_pivot(c: _Chol) -> float:
+    return min(c[0], c[2], c[5], c[9])
 
 
 def _cho_solve4(c: _Chol, r: list[float] | tuple[float, ...]) -> list[float]:
@@ -125,19 +165,6 @@ def _cho_solve4(c: _Chol, r: list[float] | tuple[float, ...]) -> list[float]:
     y1 = (z1 - l21 * y2 - l31 * y3) / l11
     y0 = (z0 - l10 * y1 - l20 * y2 - l30 * y3) / l00
     return [y0, y1, y2, y3]
-
-
-def _downdate(m: list[list[float]], cols: list[tuple[float, ...]], fixed: dict[int, Any]) -> list:
-    """``m - sum_i J_i J_i^T`` over the fixed columns ``i`` (J_F J_F^T from J J^T)."""
-    out = [row[:] for row in m]
-    for i in fixed:
-        c = cols[i]
-        for a in range(4):
-            ca = c[a]
-            row = out[a]
-            for b in range(4):
-                row[b] -= ca * c[b]
-    return out
 
 
 def task_scale(manipulability: float, manipulability_min: float) -> float:
@@ -158,18 +185,16 @@ class ActiveSetSolver:
         self.max_iterations = int(max_iterations)
         self.info = SolveInfo()
         self._m = np.empty((4, 4))
-        self._h = np.empty((7, 7))
-        self._w_eye = self.w_p * np.eye(7)
-        self._g = np.empty(7)
 
     def solve(
         self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
     ) -> FloatArray:
         """(7,) joint velocities [rad/s] for ``J`` (4, 7), ``v`` (4,), ``d`` (7,), bounds (7,)."""
         info = self.info
-        mfull = np.dot(jac, jac.T, out=self._m).tolist()
-        reg = _PIVOT_FLOOR * (mfull[0][0] + mfull[1][1] + mfull[2][2] + mfull[3][3]) + 1e-300
-        chol = _cholesky4(mfull, reg)
+        mfull = _lower_triangle(np.dot(jac, jac.T, out=self._m).tolist())
+        trace = mfull[0] + mfull[2] + mfull[5] + mfull[9]
+        floor = _PIVOT_FLOOR * trace + 1e-300
+        chol = _cholesky4(mfull, floor)
         manip = chol[0] * chol[2] * chol[5] * chol[9]
         scale = task_scale(manip, self.manipulability_min)
         info.manipulability = manip
@@ -200,11 +225,12 @@ class ActiveSetSolver:
             if touching:
                 np.clip(x, lb, ub, out=x)
             return x
-        out = self._active_set(jac, v, d, lbl, ubl, mfull, reg, xl, lam)
+        cols = list(zip(*jac.tolist(), strict=True))  # the 7 columns of J
+        out = self._active_set(jac, v, d, lbl, ubl, mfull, cols, floor, xl, lam)
         if out is None:
             info.status = SATURATED
             log.debug("task not trackable (%s): eq. 18 fallback", info.reason)
-            return self._weighted(jac, v, d, lb, ub)
+            return self._weighted(jac, v, d, lbl, ubl, mfull, cols, floor)
         info.status = TRACKED
         return out
 
@@ -216,14 +242,22 @@ class ActiveSetSolver:
         d: FloatArray,
         lbl: list[float],
         ubl: list[float],
-        mfull: list[list[float]],
-        reg: float,
+        mfull: list[float],
+        cols: list[tuple[float, ...]],
+        floor: float,
         x: list[float],
         lam: list[float],
     ) -> FloatArray | None:
-        """Goldfarb-Idnani from the equality-constrained start ``x``; None if P1 is infeasible."""
+        """Goldfarb-Idnani from the equality-constrained start ``x``; None if P1 is infeasible.
+
+        Active bounds fix joints; ``m_free`` = J_F J_F^T of the free joints is kept up to date by
+        rank-1 changes. Adding bound ``p`` follows the path of its multiplier ``t``: ``x``, the
+        task multipliers ``lam`` and the active multipliers change linearly in ``t`` until ``x_p``
+        meets its bound (full step) or an active multiplier reaches zero (partial step: drop it).
+        """
         info = self.info
-        cols = list(zip(*jac.tolist(), strict=True))  # 7 columns of 4
+        cond_floor = _CONDITION_FLOOR * (mfull[0] + mfull[2] + mfull[5] + mfull[9])
+        m_free = mfull[:]
         active: dict[int, list[float]] = {}  # joint -> [side (+1 upper, -1 lower), bound, mult]
         iterations = 0
         while True:
@@ -245,60 +279,61 @@ class ActiveSetSolver:
             t_p = 0.0
             while True:
                 iterations += 1
+                info.iterations = iterations
                 if iterations > self.max_iterations:
-                    info.iterations = iterations
                     info.reason = "iteration limit"
                     return None
-                chol = _cholesky4(_downdate(mfull, cols, active), reg)
+                chol = _cholesky4(m_free, floor)
+                if _min_pivot(chol) ** 2 < cond_floor:
+                    info.reason = "free joints nearly singular"
+                    return None
                 cp = cols[p]
                 w = _cho_solve4(chol, cp)
                 w0, w1, w2, w3 = w
                 rho = 1.0 - (cp[0] * w0 + cp[1] * w1 + cp[2] * w2 + cp[3] * w3)
-                t_full = sp * (x[p] - bp) / rho if rho > _RHO_EPS else math.inf
+                # fixing p must leave 4 free joints for the 4 task rows
+                reachable = rho > _RHO_EPS and len(active) < 3
+                t_full = sp * (x[p] - bp) / rho if reachable else math.inf
+                jtw = np.dot(w, jac).tolist()  # J_j . w for every joint j
                 t_part = math.inf
                 drop = -1
-                rates = {}
-                for i, (si, _, ui) in active.items():
-                    ci = cols[i]
-                    rate = si * sp * (ci[0] * w0 + ci[1] * w1 + ci[2] * w2 + ci[3] * w3)
-                    rates[i] = rate
-                    if rate < -_RATE_EPS and ui / -rate < t_part:
-                        t_part = ui / -rate
+                for i, entry in active.items():
+                    rate = entry[0] * sp * jtw[i]  # d(multiplier_i)/dt
+                    if rate < -_RATE_EPS and entry[2] / -rate < t_part:
+                        t_part = entry[2] / -rate
                         drop = i
                 if t_full == math.inf and drop < 0:
-                    info.iterations = iterations
                     info.reason = f"bound of joint {p + 1} unreachable"
                     return None
                 t = min(t_full, t_part)
                 st = sp * t
                 for j in range(7):
                     if j not in active:
-                        cj = cols[j]
-                        x[j] += st * (cj[0] * w0 + cj[1] * w1 + cj[2] * w2 + cj[3] * w3)
+                        x[j] += st * jtw[j]
                 x[p] -= st
                 for a in range(4):
                     lam[a] -= st * w[a]
-                for i, rate in rates.items():
-                    active[i][2] += t * rate
+                for i, entry in active.items():
+                    entry[2] += t * entry[0] * sp * jtw[i]
                 t_p += t
                 if t_full <= t_part:
                     x[p] = bp
                     active[p] = [sp, bp, t_p]
+                    _rank1(m_free, cp, -1.0)
                     break
-                x[drop] = active[drop][1]
-                del active[drop]
-        info.iterations = iterations
+                x[drop] = active.pop(drop)[1]
+                _rank1(m_free, cols[drop], 1.0)
         # polish: solve the final active set afresh, so that J x = v holds to rounding
         y = d.copy()
-        for i, (_, b, _) in active.items():
-            y[i] = b
-        chol = _cholesky4(_downdate(mfull, cols, active), reg)
-        lam = _cho_solve4(chol, (np.dot(jac, y) - v).tolist())
+        for i, entry in active.items():
+            y[i] = entry[1]
+        lam = _cho_solve4(_cholesky4(m_free, floor), (np.dot(jac, y) - v).tolist())
         step = np.dot(lam, jac)
         for i in active:
             step[i] = 0.0
-        out = y - step
-        np.clip(out, lbl, ubl, out=out)
+        out = np.array(
+            [min(max(a, lo), hi) for a, lo, hi in zip((y - step).tolist(), lbl, ubl, strict=True)]
+        )
         residual = np.abs(np.dot(jac, out) - v).max()
         if not residual <= _RESIDUAL_TOL:
             info.reason = f"residual {residual:.3g}"
@@ -307,58 +342,80 @@ class ActiveSetSolver:
 
     # -------------------------------------------------------------- eq. 18 fallback (P2)
     def _weighted(
-        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
+        self,
+        jac: FloatArray,
+        v: FloatArray,
+        d: FloatArray,
+        lbl: list[float],
+        ubl: list[float],
+        mfull: list[float],
+        cols: list[tuple[float, ...]],
+        floor: float,
     ) -> FloatArray:
-        """Primal active-set method for the strictly convex box QP of eq. 18."""
-        h = np.dot(jac.T, jac, out=self._h)
-        h += self._w_eye
-        g = np.dot(v, jac, out=self._g)
-        g += self.w_p * d
-        np.negative(g, out=g)  # minimise 1/2 x'Hx + g'x
-        # start: the unconstrained minimiser, clipped; bounds it was clipped to are active
-        x: FloatArray = np.clip(np.linalg.solve(h, -g), lb, ub)
-        lbl = lb.tolist()
-        ubl = ub.tolist()
-        xl = x.tolist()
-        fixed = [xl[i] <= lbl[i] or xl[i] >= ubl[i] for i in range(7)]
+        """Primal active-set method for the box QP of eq. 18, ``H = J^T J + w_p I``.
+
+        Newton steps on the free joints use the Woodbury form
+        ``H_FF^-1 r = (r - J_F^T (w_p I + J_F J_F^T)^-1 J_F r) / w_p`` (a 4 x 4 solve).
+        """
         info = self.info
+        w_p = self.w_p
+        # start: the unconstrained minimiser d + J^T (J J^T + w_p I)^-1 (v - J d), clipped
+        lam = _cho_solve4(_cholesky4(mfull, floor, w_p), (v - np.dot(jac, d)).tolist())
+        xl = [
+            min(max(a, lo), hi)
+            for a, lo, hi in zip((d + np.dot(lam, jac)).tolist(), lbl, ubl, strict=True)
+        ]
+        x = np.array(xl)
+        fixed = [xl[i] <= lbl[i] or xl[i] >= ubl[i] for i in range(7)]
+        m_free = mfull[:]
+        for i in range(7):
+            if fixed[i]:
+                _rank1(m_free, cols[i], -1.0)
+        at_minimum = False  # x minimises the QP with the fixed joints held
+        grad_tol = _BOUND_TOL * (1.0 + w_p * float(np.abs(d).max()) + float(np.abs(v).max()))
         for _ in range(self.max_iterations):
             info.iterations += 1
-            grad = (h @ x + g).tolist()
-            free = [i for i in range(7) if not fixed[i]]
-            step = (
-                np.linalg.solve(h[np.ix_(free, free)], [-grad[i] for i in free]).tolist()
-                if free
-                else []
-            )
-            if not free or max(map(abs, step)) <= _BOUND_TOL:
-                # stationary on the free set: release the bound with the wrongest multiplier
-                worst, release = _BOUND_TOL, -1
+            grad = (np.dot(np.dot(jac, x) - v, jac) + w_p * (x - d)).tolist()  # H x + g
+            if at_minimum or all(fixed):
+                # release the bound whose multiplier has the wrong sign (the most)
+                worst, release = grad_tol, -1
                 for i in range(7):
                     if fixed[i] and ubl[i] > lbl[i]:
                         pull = grad[i] if xl[i] >= ubl[i] else -grad[i]  # > 0: wants inside
                         if pull > worst:
                             worst, release = pull, i
                 if release < 0:
-                    return x.copy()
+                    return x
                 fixed[release] = False
+                _rank1(m_free, cols[release], 1.0)
+                at_minimum = False
                 continue
+            # Newton step on the free joints: step_F = -H_FF^-1 grad_F
+            r = [0.0 if fixed[i] else grad[i] for i in range(7)]
+            y = _cho_solve4(_cholesky4(m_free, floor, w_p), np.dot(jac, r).tolist())
+            jty = np.dot(y, jac).tolist()
+            step = [0.0 if fixed[i] else (jty[i] - r[i]) / w_p for i in range(7)]
             alpha, block = 1.0, -1
-            for i, s in zip(free, step, strict=True):
-                room = ubl[i] - xl[i] if s > 0.0 else lbl[i] - xl[i]
-                if s != 0.0 and room / s < alpha:
-                    alpha, block = max(room / s, 0.0), i
-            for i, s in zip(free, step, strict=True):
-                xl[i] += alpha * s
+            for i in range(7):
+                s = step[i]
+                if s != 0.0:
+                    room = ubl[i] - xl[i] if s > 0.0 else lbl[i] - xl[i]
+                    if room < alpha * s if s > 0.0 else room > alpha * s:
+                        alpha, block = max(room / s, 0.0), i
+            for i in range(7):
+                xl[i] += alpha * step[i]
             if block >= 0:
-                xl[block] = ubl[block] if step[free.index(block)] > 0.0 else lbl[block]
+                xl[block] = ubl[block] if step[block] > 0.0 else lbl[block]
                 fixed[block] = True
-            x[:] = xl
-            np.clip(x, lb, ub, out=x)  # rounding of the step must not leave the box
-            xl = x.tolist()
+                _rank1(m_free, cols[block], -1.0)
+            else:
+                at_minimum = True
+            # rounding of the step must not leave the box
+            xl = [min(max(a, lo), hi) for a, lo, hi in zip(xl, lbl, ubl, strict=True)]
+            x = np.array(xl)
         raise SolverError(
             f"eq. 18 box QP did not converge in {self.max_iterations} iterations",
-            problem=problem_data(jac, v, d, lb, ub, self.w_p),
+            problem=problem_data(jac, v, d, np.array(lbl), np.array(ubl), w_p),
         )
 
 
