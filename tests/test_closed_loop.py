@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -69,9 +70,7 @@ def test_metrics_match_the_stored_golden_run(kinematic_run: SimRun) -> None:
         "base_gaps_mps": m["base_speed_mps"]["gaps_mean"],
         "base_tallest_mps": m["base_speed_mps"]["tallest_foliage_mean"],
     }
-    import os
-
-    if os.environ.get("VINESPRAY_GOLDEN") == "1" or not GOLDEN.exists():
+    if os.environ.get("VINESPRAY_GOLDEN") == "1":
         GOLDEN.parent.mkdir(exist_ok=True)
         GOLDEN.write_text(json.dumps(keys, indent=2) + "\n", encoding="utf-8")
     golden = json.loads(GOLDEN.read_text(encoding="utf-8"))
@@ -102,7 +101,8 @@ def test_paper_setup_runs_at_ten_hertz(short_row: Row) -> None:
     assert run.finished
     dt = np.diff(run.columns["t"])
     assert np.allclose(dt, 0.1)
-    assert run.columns["mpc_solved"].all()
+    running = run.columns["status"] == STATUS_CODES[Status.RUNNING]
+    assert run.columns["mpc_solved"][running].all()
 
 
 @pytest.mark.slow

@@ -110,6 +110,7 @@ class SprayController:
             safety, q_min=self.arm.q_min, q_max=self.arm.q_max, v_base_max=self._v_base_max
         )
         self._qdot_max = np.asarray(self.arm.qdot_max, dtype=float)
+        self._neg_qdot_max = -self._qdot_max
         self._dt = self.config.control_dt
         self.info = StepInfo()
         # state
@@ -120,8 +121,8 @@ class SprayController:
         self._tau = 0.0
         self._last_now: float | None = None
         self._plan_tau = 0.0
-        self._plan_x: FloatArray | None = None
-        self._plan_u: FloatArray | None = None
+        self._plan_x: list[list[float]] | None = None  # (N+1, 6) planned states, as lists
+        self._plan_u: list[list[float]] | None = None  # (N, 3) planned inputs (fast to index)
         self._next_mpc = 0.0
         self._mpc_failures = 0
         self._v_base_cmd = 0.0
@@ -231,7 +232,7 @@ class SprayController:
             self._next_mpc = self._tau + self._T
         late = elapsed > self._T
         if ok and (not late or self._plan_x is None):  # late but nothing better to follow
-            self._plan_tau, self._plan_x, self._plan_u = self._tau, sol.x, sol.u
+            self._plan_tau, self._plan_x, self._plan_u = self._tau, sol.x.tolist(), sol.u.tolist()
             if late:
                 self._set_degraded("MPC took longer than its step; using its late plan")
                 return
@@ -251,8 +252,9 @@ class SprayController:
                 f"MPC {why}; following the previous plan ({self._mpc_failures}/{limit})"
             )
 
-    def _plan_at(self, s: float) -> tuple[FloatArray, FloatArray] | None:
-        """Planned positions and velocities (3,) each, ``s`` [s] after the plan's start."""
+    def _plan_at(self, s: float) -> tuple[list[float], list[float]] | None:
+        """Planned positions and velocities ``[p_Bx, p_Ax, p_Sz]``, ``[v_Bx, v_Ax, v_Sz]``,
+        ``s`` [s] after the plan's start (constant acceleration over each MPC step)."""
         assert self._plan_x is not None and self._plan_u is not None
         k = int(s // self._T)
         if k >= self._N:
@@ -261,11 +263,16 @@ class SprayController:
             k, s_k = 0, 0.0
         else:
             s_k = s - k * self._T
-        xk = self._plan_x[k]
-        uk = self._plan_u[k]
-        v = xk[3:6] + uk * s_k
-        pos = xk[0:3] + xk[3:6] * s_k + 0.5 * uk * (s_k * s_k)
-        return pos, v
+        x = self._plan_x[k]
+        u = self._plan_u[k]
+        h = 0.5 * s_k * s_k
+        pos = [
+            x[0] + x[3] * s_k + u[0] * h,
+            x[1] + x[4] * s_k + u[1] * h,
+            x[2] + x[5] * s_k + u[2] * h,
+        ]
+        vel = [x[3] + u[0] * s_k, x[4] + u[1] * s_k, x[5] + u[2] * s_k]
+        return pos, vel
 
     def _track(self, fb: Feedback, now: float, dt: float) -> Command:
         s_now = self._tau - self._plan_tau
@@ -307,28 +314,20 @@ class SprayController:
         self, now: float, v_base: float, qdot: FloatArray, *, pump: bool
     ) -> Command:
         """Guard the command: finite, within velocity limits, base within its acceleration."""
-        if not (math.isfinite(v_base) and np.isfinite(qdot).all()):
+        if not (math.isfinite(v_base) and math.isfinite(float(qdot.sum()))):
             self._latched = "computed a non-finite command"
             self._begin_stop(self._latched)
-            v_base, qdot, pump = self._v_base_cmd, self._qdot_cmd, False
-            v_base = v_base if math.isfinite(v_base) else 0.0
-            qdot = np.where(np.isfinite(qdot), qdot, 0.0)
+            v_base = self._v_base_cmd if math.isfinite(self._v_base_cmd) else 0.0
+            qdot = np.where(np.isfinite(self._qdot_cmd), self._qdot_cmd, 0.0)
+            pump = False
         dv = self._a_base_max * self._dt
-        v_base = min(
-            max(v_base, self._v_base_cmd - dv, -self._v_base_max),
-            self._v_base_cmd + dv,
-            self._v_base_max,
-        )
-        qdot = np.clip(qdot, -self._qdot_max, self._qdot_max)
+        v_prev = self._v_base_cmd
+        v_base = min(max(v_base, v_prev - dv, -self._v_base_max), v_prev + dv, self._v_base_max)
+        qdot = np.minimum(np.maximum(qdot, self._neg_qdot_max), self._qdot_max)
         self._v_base_cmd = v_base
         self._qdot_cmd = qdot
         return Command(
-            t=now,
-            v_base=v_base,
-            qdot=qdot.copy(),
-            pump=pump,
-            status=self.status,
-            reason=self.reason,
+            t=now, v_base=v_base, qdot=qdot, pump=pump, status=self.status, reason=self.reason
         )
 
     def _stopping_command(self, now: float, dt: float) -> Command:

@@ -74,6 +74,8 @@ class FeedbackMonitor:
         self.config = config
         self._q_lo = np.asarray(q_min, dtype=float) - config.joint_limit_tolerance
         self._q_hi = np.asarray(q_max, dtype=float) + config.joint_limit_tolerance
+        self._q_lo_list = self._q_lo.tolist()
+        self._q_hi_list = self._q_hi.tolist()
         self._v_base_max = float(v_base_max)
         self.last_fresh: Feedback | None = None
         self._same_q_ticks = 0
@@ -93,24 +95,24 @@ class FeedbackMonitor:
                 timeout = self.config.feedback_timeout
                 return f"stale feedback: last fresh one is {age:.3f} s old (timeout {timeout} s)"
             return ""  # keep using the last fresh feedback until the time-out
-        values = (fb.t, fb.p_base, fb.v_base)
-        if not (all(math.isfinite(v) for v in values) and np.isfinite(fb.q).all()):
+        q = fb.q
+        if q.shape != self._q_lo.shape:
+            return f"feedback has {q.size} joint positions, expected {self._q_lo.size}"
+        # the sum is not finite if any value is NaN or infinite
+        if not math.isfinite(fb.t + fb.p_base + fb.v_base + float(q.sum())):
             return "feedback contains NaN or infinite values"
-        if fb.q.shape != self._q_lo.shape:
-            return f"feedback has {fb.q.size} joint positions, expected {self._q_lo.size}"
         age = now - fb.t
         if age > self.config.feedback_timeout:
             return f"stale feedback: {age:.3f} s old (timeout {self.config.feedback_timeout} s)"
-        outside = (fb.q < self._q_lo) | (fb.q > self._q_hi)
-        if outside.any():
-            j = int(np.argmax(outside))
-            return f"joint {j + 1} at {fb.q[j]:.4f} rad is outside its limits"
+        for j, (v, lo, hi) in enumerate(
+            zip(q.tolist(), self._q_lo_list, self._q_hi_list, strict=True)
+        ):
+            if v < lo or v > hi:
+                return f"joint {j + 1} at {v:.4f} rad is outside its limits"
         last = self.last_fresh
         if last is not None:
-            if (
-                np.array_equal(fb.q, last.q)
-                and np.abs(qdot_commanded).max() > self.config.frozen_encoder_qdot
-            ):
+            moving = max(abs(float(qdot_commanded.max())), abs(float(qdot_commanded.min())))
+            if moving > self.config.frozen_encoder_qdot and np.array_equal(q, last.q):
                 self._same_q_ticks += 1
                 if self._same_q_ticks >= self.config.frozen_encoder_ticks:
                     return f"joint encoders frozen for {self._same_q_ticks} readings while moving"

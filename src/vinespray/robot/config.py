@@ -70,7 +70,7 @@ class RobotConfig:
 
     sprayer: SprayerConfig = field(default_factory=SprayerConfig)
     mount_offset: tuple[float, float, float] = (0.0, 0.0, 0.45)  # [m] arm base, vehicle frame
-    canopy_y: float = 0.86  # [m] world y of the canopy plane
+    canopy_y: float = 0.858  # [m] world y of the canopy plane (spray frame at q_d)
 
     def __post_init__(self) -> None:
         mx, my, mz = self.mount_offset
