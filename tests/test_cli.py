@@ -1,0 +1,137 @@
+"""The command line: one-line errors with exit code 2, no traceback, nothing half-written."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from vinespray.cli import main
+from vinespray.config import RunConfig, config_from_mapping
+
+ROWS = Path(__file__).resolve().parents[1] / "examples" / "rows"
+
+
+def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "vinespray.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+        check=False,
+    )
+
+
+def _one_line_error(proc: subprocess.CompletedProcess[str]) -> str:
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    return lines[0]
+
+
+def test_validate_good_row(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["validate", str(ROWS / "paper_row.yaml")]) == 0
+    assert "ok, 6 segment(s)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (
+            "segments:\n  - x: [0, 1]\n    lower: [0.5, 0.5]\n    upper: [1.0, 0.4]\n",
+            "segments[0].upper[1] = 0.4",
+        ),
+        ("segments: [\n", "invalid YAML"),
+        (
+            "segments:\n  - x: [0, 1]\n    lower: [0.5, 0.5]\n    upper: [1.0, 1.0]\n    colour: 1\n",
+            "colour",
+        ),
+        (
+            "segments:\n  - x: [0, 1]\n    lower: [0.1, 0.1]\n    upper: [2.5, 2.5]\n",
+            "above what the spray frame can reach",
+        ),
+    ],
+)
+def test_bad_row_is_one_line_exit_2(tmp_path: Path, content: str, needle: str) -> None:
+    row = tmp_path / "bad.yaml"
+    row.write_text(content, encoding="utf-8")
+    line = _one_line_error(_run_cli("validate", str(row)))
+    assert needle in line
+    assert "bad.yaml" in line
+
+
+def test_bad_config_is_one_line_exit_2(tmp_path: Path) -> None:
+    cfg = tmp_path / "cfg.yaml"
+    cfg.write_text("mpc:\n  horizon: -3\n", encoding="utf-8")
+    line = _one_line_error(
+        _run_cli(
+            "run",
+            str(ROWS / "short_row.yaml"),
+            "--out",
+            str(tmp_path / "out"),
+            "--config",
+            str(cfg),
+        )
+    )
+    assert "cfg.yaml" in line and "horizon" in line
+    assert not (tmp_path / "out").exists()
+
+
+def test_usage_error_is_one_line_exit_2() -> None:
+    line = _one_line_error(_run_cli("run"))
+    assert "error" in line
+
+
+def test_print_defaults_reads_back(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["config", "--print-defaults"]) == 0
+    assert config_from_mapping(yaml.safe_load(capsys.readouterr().out)) == RunConfig()
+
+
+def test_run_writes_the_report(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = _run_cli(
+        "run",
+        str(ROWS / "short_row.yaml"),
+        "--out",
+        str(out),
+        "--plant",
+        "kinematic",
+        "--no-paper",
+        "-q",
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "finished" in proc.stdout and "report.md" in proc.stdout
+    for name in (
+        "metrics.json",
+        "trajectory.csv",
+        "report.md",
+        "config.yaml",
+        "tracking_reference.png",
+        "tracking_optimal.png",
+        "x_components.png",
+        "orientation.png",
+        "solve_times.png",
+        "dose.png",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    metrics = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
+    for key in (
+        "row",
+        "duration_s",
+        "tracking_mm",
+        "base_speed_mps",
+        "compute_ms",
+        "realtime_factor",
+        "limits",
+        "spray",
+        "safety",
+    ):
+        assert key in metrics
+    assert set(metrics["tracking_mm"]["vs_optimal"]["rms"]) == {"total", "x", "y", "z"}
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp left over
