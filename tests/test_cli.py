@@ -49,7 +49,8 @@ def test_validate_good_row(capsys: pytest.CaptureFixture[str]) -> None:
         ),
         ("segments: [\n", "invalid YAML"),
         (
-            "segments:\n  - x: [0, 1]\n    lower: [0.5, 0.5]\n    upper: [1.0, 1.0]\n    colour: 1\n",
+            "segments:\n  - x: [0, 1]\n    lower: [0.5, 0.5]\n    upper: [1.0, 1.0]\n"
+            "    colour: 1\n",
             "colour",
         ),
         (
