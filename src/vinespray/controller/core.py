@@ -60,7 +60,6 @@ class StepInfo:
     p_world_spray: FloatArray = field(default_factory=lambda: np.zeros(3))  # measured [m]
     roll: float = 0.0  # [rad] measured roll of the spray frame
     p_star: FloatArray = field(default_factory=lambda: np.zeros(2))  # planned [p_Sx, p_Sz] now
-    y_ref: FloatArray = field(default_factory=lambda: np.zeros(2))  # reference [p_Sx, p_Sz] now
     p_base_plan: float = 0.0  # [m] planned base position now
     p_arm_x_plan: float = 0.0  # [m] planned arm x offset now
     mpc_solved: bool = False  # an MPC solve ran in this step
@@ -288,7 +287,6 @@ class SprayController:
         p = info.p_world_spray
         info.p_base_plan, info.p_arm_x_plan = float(pos[0]), float(pos[1])
         info.p_star[0], info.p_star[1] = pos[0] + pos[1], pos[2]
-        info.y_ref[:] = self.reference.position(self._tau)  # type: ignore[attr-defined]
         k_fb = self.config.plan_feedback
         v_ax = v_mid[1] + k_fb * (info.p_star[0] - p[0])
         v_sz = v_mid[2] + k_fb * (info.p_star[1] - p[2])

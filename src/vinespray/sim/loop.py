@@ -43,14 +43,14 @@ LAYOUT: dict[str, int] = {
     "v_base_cmd": 1,  # [m/s] commanded base velocity
     "qdot_cmd": 7,  # [rad/s] commanded joint velocities
     "pump": 1,  # 1 = pump commanded on
-    "ref_pump": 1,  # 1 = the reference has the pump on here
+    "ref_pump": 1,  # 1 = the reference has the pump on at tau (filled in after the run)
     "status": 1,  # index into vinespray.controller.Status
     "p_spray": 3,  # [m] true spray frame position, world
     "d_spray": 3,  # true spray direction (unit), world
     "p_spray_meas": 3,  # [m] spray frame position from encoders + odometry, world
     "roll": 1,  # [rad] measured roll of the spray frame
     "p_star": 2,  # [m] MPC-planned [p_Sx, p_Sz] at this time (paper's p_S*)
-    "y_ref": 2,  # [m] lawnmower reference [p_Sx, p_Sz] at this time
+    "y_ref": 2,  # [m] lawnmower reference [p_Sx, p_Sz] at tau (filled in after the run)
     "p_base_plan": 1,  # [m] planned base position
     "p_arm_x_plan": 1,  # [m] planned arm x offset p_Ax
     "mpc_solved": 1,  # 1 = an MPC solve ran in this step
@@ -180,7 +180,7 @@ def simulate(
                 cmd.v_base,
                 *cmd.qdot.tolist(),
                 float(cmd.pump),
-                float(ref.pump(ctl.tau)),
+                0.0,  # ref_pump, below
                 float(STATUS_CODES[cmd.status]),
                 pose[0, 3] + mount[0] + p_base,
                 pose[1, 3] + mount[1],
@@ -194,8 +194,8 @@ def simulate(
                 info.roll,
                 info.p_star[0],
                 info.p_star[1],
-                info.y_ref[0],
-                info.y_ref[1],
+                0.0,  # y_ref, below
+                0.0,
                 info.p_base_plan,
                 info.p_arm_x_plan,
                 float(info.mpc_solved),
@@ -212,6 +212,9 @@ def simulate(
             next_progress += 1.0
             progress(min(ctl.tau / horizon, 1.0))
     wall = time.perf_counter() - wall0
+    columns = rec.columns()
+    columns["y_ref"][:] = ref.position(columns["tau"])
+    columns["ref_pump"][:] = ref.pump(columns["tau"])
     if not ctl.done:
         log.warning(
             "run stopped at the time limit %.1f s (status %s: %s)",
@@ -223,7 +226,7 @@ def simulate(
         config=config,
         row=row,
         reference=ref,
-        columns=rec.columns(),
+        columns=columns,
         wall_time_s=wall,
         events=events,
         finished=ctl.done,
