@@ -125,13 +125,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         t_jac, t_solve, statuses, iterations = [], [], [], []
         for q, v, d in inputs:
-            t_jac.append(timed(lambda q=q: arm.evaluate(q), args.repeat))
-            t_solve.append(timed(lambda q=q, v=v, d=d: tsc.solve(q, v, d), args.repeat))
+            t_jac.append(timed(functools.partial(arm.evaluate, q), args.repeat))
+            t_solve.append(timed(functools.partial(tsc.solve, q, v, d), args.repeat))
             statuses.append(tsc.info.status)
             iterations.append(tsc.info.iterations)
         t_hard, hard_status = [], []
         for q, v, d in random_inputs(arm, args.hard):
-            t_hard.append(timed(lambda q=q, v=v, d=d: tsc.solve(q, v, d), args.repeat))
+            t_hard.append(timed(functools.partial(tsc.solve, q, v, d), args.repeat))
             hard_status.append((tsc.info.status, tsc.info.iterations))
 
         stride = max(1, len(inputs) // args.baseline_steps)
@@ -144,9 +144,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             lb, ub = (b.copy() for b in tsc.bounds(q))
             own = tsc.solve(q, v, d)
             scale = tsc.info.task_scale
-            t_own.append(timed(lambda q=q, v=v, d=d: tsc.solve(q, v, d), args.repeat))
+            t_own.append(timed(functools.partial(tsc.solve, q, v, d), args.repeat))
             t_cvx.append(timed(functools.partial(cvx.solve, jac, v * scale, d, lb, ub)))
-            t_ref.append(timed(lambda q=q, v=v, d=d: ref.solve(q, v, d)))
+            t_ref.append(timed(functools.partial(ref.solve, q, v, d)))
             gap = np.abs(cvx.solve(jac, v * scale, d, lb, ub) - own).max()
             deviation = max(deviation, float(gap))
     finally:

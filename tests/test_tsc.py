@@ -164,7 +164,7 @@ def test_y_and_roll_controllers_converge(arm):
     tsc = TaskSpaceController(arm)
     cfg = tsc.config
     # start beside the canopy plane and rolled: move joint 7 and joint 1 a little off q_d
-    q0 = Q_PREFERRED + np.array([0.05, 0.0, 0.0, 0.08, 0.0, 0.0, 0.3])
+    q0 = Q_PREFERRED + np.array([0.05, 0.0, 0.0, 0.12, 0.0, 0.0, 0.3])
     y0 = arm.spray_position(q0)[1] - tsc.y_desired
     roll0 = arm.roll(q0)
     assert abs(y0) > 0.02 and abs(roll0) > 0.1

@@ -84,7 +84,7 @@
             size="0.14" material="track"/>
       <geom name="track_right_rear" class="vehicle" type="cylinder" fromto="-0.5 -0.235 0.14 -0.5 -0.405 0.14"
             size="0.14" material="track"/>
-      <geom name="tank" class="vehicle" type="box" pos="-0.33 0 0.52" size="0.18 0.18 0.12" material="tank"/>
+      <geom name="tank" class="vehicle" type="box" pos="-0.36 0 0.53" size="0.17 0.17 0.13" material="tank"/>
       <geom name="mount" class="vehicle" type="cylinder" fromto="0 0 0.40 0 0 0.45" size="0.07"
             material="actuator"/>
 
