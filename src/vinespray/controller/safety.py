@@ -99,20 +99,19 @@ class FeedbackMonitor:
         if q.shape != self._q_lo.shape:
             return f"feedback has {q.size} joint positions, expected {self._q_lo.size}"
         # the sum is not finite if any value is NaN or infinite
-        if not math.isfinite(fb.t + fb.p_base + fb.v_base + float(q.sum())):
+        q_list = q.tolist()
+        if not math.isfinite(fb.t + fb.p_base + fb.v_base + sum(q_list)):
             return "feedback contains NaN or infinite values"
         age = now - fb.t
         if age > self.config.feedback_timeout:
             return f"stale feedback: {age:.3f} s old (timeout {self.config.feedback_timeout} s)"
-        for j, (v, lo, hi) in enumerate(
-            zip(q.tolist(), self._q_lo_list, self._q_hi_list, strict=True)
-        ):
+        for j, (v, lo, hi) in enumerate(zip(q_list, self._q_lo_list, self._q_hi_list, strict=True)):
             if v < lo or v > hi:
                 return f"joint {j + 1} at {v:.4f} rad is outside its limits"
         last = self.last_fresh
         if last is not None:
-            moving = max(abs(float(qdot_commanded.max())), abs(float(qdot_commanded.min())))
-            if moving > self.config.frozen_encoder_qdot and np.array_equal(q, last.q):
+            moving = max(map(abs, qdot_commanded.tolist()))
+            if moving > self.config.frozen_encoder_qdot and q.tobytes() == last.q.tobytes():
                 self._same_q_ticks += 1
                 if self._same_q_ticks >= self.config.frozen_encoder_ticks:
                     return f"joint encoders frozen for {self._same_q_ticks} readings while moving"
