@@ -241,16 +241,17 @@ class DualActiveSet:
             if info != 0:
                 return None
             q = side * mu
-            high = q > rho[act]
-            out = (q < 0.0) | high
-            if not out.any():
+            rho_a = rho[act]
+            bad = np.maximum(-q, q - rho_a)
+            j = int(bad.argmax())
+            if bad[j] <= 0.0:
                 return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows)
-            if high.any():
-                sat = np.concatenate((sat, act[high]))
-                sat_side = np.concatenate((sat_side, side[high]))
-                base = base + (side[high] * rho[act[high]]) @ rows[high]
-            keep = ~out
-            act, side = act[keep], side[keep]
+            # The row furthest out of range leaves: saturated if above rho, else inactive.
+            if q[j] > rho_a[j]:
+                sat = np.append(sat, act[j])
+                sat_side = np.append(sat_side, side[j])
+                base = base + (side[j] * rho_a[j]) * rows[j]
+            act, side = np.delete(act, j), np.delete(side, j)
         no_rows = d[_EMPTY_I]
         return _Start(_EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy())
 
@@ -269,7 +270,7 @@ class DualActiveSet:
         v_unc: FloatArray,
         *,
         guess: Guess | None = None,
-        rounds: int = 1,
+        rounds: int = 2,
     ) -> ActiveSetResult:
         """Solve for the outputs at the unconstrained optimum ``v_unc`` (m,), optionally warm
         started from a ``guess`` of the active and saturated sets.

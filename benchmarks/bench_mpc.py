@@ -1,0 +1,250 @@
+"""Benchmark of the task-space MPC solve on a closed-loop sequence of QPs.
+
+The sequence: the lawnmower reference of ``examples/rows/paper_row.yaml`` at 0.3 m/s, the MPC
+run in closed loop on its own nominal model (``x(k+1) = A x(k) + B u0``, 10 Hz) from rest, one
+solve per step, warm started as in operation. For each horizon it prints the median, p99 and max
+wall time of :meth:`TaskSpaceMPC.solve` over the sequence (repeated), the floor (one mat-vec of
+the unconstrained input gain), and for short horizons the same QPs solved by a cvxpy formulation
+re-solved with Parameters (warm), side by side with the ratio.
+
+Usage: ``python benchmarks/bench_mpc.py [--quick] [--blas-threads K]``. BLAS threads default to
+1: these are small matrix-vector products, which BLAS threads only slow down on a 2-core
+machine (set the same in the controller's process); ``--blas-threads 0`` leaves BLAS alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ROW_FILE = ROOT / "examples" / "rows" / "paper_row.yaml"
+HORIZONS = (10, 40, 100, 200, 400)
+
+
+def _parse(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short sequences, fewer repeats")
+    ap.add_argument("--blas-threads", type=int, default=1, help="0: leave BLAS threads alone")
+    ap.add_argument("--no-cvxpy", action="store_true", help="skip the cvxpy baseline")
+    return ap.parse_args(argv)
+
+
+ARGS = _parse(sys.argv[1:] if __name__ == "__main__" else [])
+if ARGS.blas_threads > 0:  # must happen before numpy is imported
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(ARGS.blas_threads)
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "src"))
+from vinespray.mpc import MPCConfig, TaskSpaceMPC, system_matrices  # noqa: E402
+
+
+def machine_info() -> str:
+    cpu = platform.processor() or "?"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+    threads = os.environ.get("OPENBLAS_NUM_THREADS", "default")
+    return (
+        f"CPU: {cpu}; cores: {os.cpu_count()}; Python {platform.python_version()}; "
+        f"numpy {np.__version__}; BLAS threads: {threads}; "
+        f"load average at start: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}"
+    )
+
+
+def reference_source(speed: float = 0.3):
+    """``window(t0, n, dt) -> (n, 2)`` of the paper row's lawnmower reference, and its
+    duration [s]. Without the reference package, a lawnmower-like stand-in (vertical strokes
+    0.25 m apart between 0.5 and 1.4 m at 0.3 m/s)."""
+    try:
+        from vinespray.reference import lawnmower
+        from vinespray.row.io import load_row
+
+        ref = lawnmower(
+            load_row(ROW_FILE), spray_width=0.25, height_offset=0.1, speed=speed, start=(0.0, 0.8)
+        )
+        return ref.window, ref.duration, f"lawnmower over {ROW_FILE.name}"
+    except ImportError:
+        pass
+    width, low, high = 0.25, 0.5, 1.4
+    vx, vz = [0.0], [0.8]
+    x = 0.0
+    for i in range(60):
+        vx += [x, x + width]
+        vz += [high, high] if i % 2 == 0 else [low, low]
+        x += width
+    verts = np.column_stack([vx, vz])
+    times = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(verts, axis=0).T)) / speed])
+
+    def window(t0: float, n: int, dt: float) -> np.ndarray:
+        t = t0 + dt * np.arange(1, n + 1)
+        return np.column_stack([np.interp(t, times, verts[:, 0]), np.interp(t, times, verts[:, 1])])
+
+    return window, float(times[-1]), "built-in lawnmower-like stand-in"
+
+
+def closed_loop(mpc: TaskSpaceMPC, window, steps: int) -> tuple[list, np.ndarray, np.ndarray]:
+    """Run the MPC in closed loop on its nominal model; the QPs (x0, y_ref), solve times [s]
+    and active-set sizes."""
+    cfg = mpc.cfg
+    a, b, _ = system_matrices(cfg.dt)
+    x = np.array([0.0, 0.0, 0.8, 0.0, 0.0, 0.0])
+    problems, times, active = [], np.empty(steps), np.empty(steps, dtype=int)
+    mpc.reset()
+    for k in range(steps):
+        y_ref = window(k * cfg.dt, cfg.horizon, cfg.dt)
+        sol = mpc.solve(x, y_ref)
+        times[k] = sol.solve_time_s
+        active[k] = sol.n_active
+        problems.append((x.copy(), y_ref, sol.u))
+        x = a @ x + b @ sol.u[0]
+    return problems, times, active
+
+
+def replay(mpc: TaskSpaceMPC, problems: list, repeats: int) -> np.ndarray:
+    """Wall times [s] of ``solve`` over the sequence, repeated (warm start reset each time)."""
+    out = []
+    for _ in range(repeats):
+        mpc.reset()
+        for x0, y_ref, _ in problems:
+            t = time.perf_counter()
+            mpc.solve(x0, y_ref)
+            out.append(time.perf_counter() - t)
+    return np.array(out)
+
+
+def floor_time(mpc: TaskSpaceMPC, problems: list, repeats: int) -> float:
+    """Median time [s] of one mat-vec of the unconstrained input gain (3N x (6 + 2N))."""
+    n = mpc.horizon
+    gain = np.zeros((3 * n, 6 + 2 * n))
+    row = 0
+    for ax in mpc._axes:
+        rows = ax.gain_u.shape[0]
+        gain[row : row + rows, ax.theta_cols] = ax.gain_u
+        row += rows
+    thetas = [np.concatenate((x0, y.reshape(-1))) for x0, y, _ in problems[:200]]
+    out = []
+    for _ in range(repeats):
+        for th in thetas:
+            t = time.perf_counter()
+            gain @ th
+            out.append(time.perf_counter() - t)
+    return float(np.median(out))
+
+
+def cvxpy_baseline(
+    cfg: MPCConfig, problems: list, solver: str, *, scale: float
+) -> tuple[np.ndarray, float]:
+    """Wall times [s] of the sparse QP (eq. 8, hard bounds, criterion times ``scale``) in cvxpy
+    with x0 and y_ref as Parameters, re-solved warm; and the largest difference of its u from
+    ours [m/s^2]. (The state bounds never soften on this sequence, so it is the same QP.)"""
+    import warnings
+
+    import cvxpy as cp
+
+    n = cfg.horizon
+    a, b, c = system_matrices(cfg.dt)
+    x0p = cp.Parameter(6)
+    yp = cp.Parameter((n, 2))
+    x = cp.Variable((n + 1, 6))
+    u = cp.Variable((n, 3))
+    w_x = np.array([0.0, cfg.w_arm_offset, 0, 0, 0, 0])
+    cost = (
+        cfg.w_track * cp.sum_squares(x[1:] @ c.T - yp)
+        + cp.sum_squares(u @ np.diag(cfg.w_accel))
+        + cp.sum_squares(x[1:] @ np.diag(w_x))
+    )
+    cons = [x[0] == x0p, x[1:] == x[:-1] @ a.T + u @ b.T]
+    cons += [u >= np.array(cfg.u_min), u <= np.array(cfg.u_max)]
+    for i in range(6):
+        if np.isfinite(cfg.x_min[i]):
+            cons.append(x[1:, i] >= cfg.x_min[i])
+        if np.isfinite(cfg.x_max[i]):
+            cons.append(x[1:, i] <= cfg.x_max[i])
+    prob = cp.Problem(cp.Minimize(scale * cost), cons)
+    times, worst = [], 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # cvxpy's notes on its canonicalisation backend
+        for i, (x0, y_ref, u_ours) in enumerate(problems):
+            x0p.value, yp.value = x0, y_ref
+            t = time.perf_counter()
+            prob.solve(solver=solver, warm_start=True)
+            if i:  # the first solve compiles the problem
+                times.append(time.perf_counter() - t)
+            if u.value is not None:
+                worst = max(worst, float(np.abs(u.value - u_ours).max()))
+    return np.array(times), worst
+
+
+def ms(values: np.ndarray) -> tuple[float, float, float]:
+    v = 1e3 * np.asarray(values)
+    return float(np.median(v)), float(np.percentile(v, 99)), float(v.max())
+
+
+def main() -> int:
+    quick = ARGS.quick
+    print(machine_info())
+    window, duration, what = reference_source()
+    dt = MPCConfig().dt
+    steps = min(int(duration / dt), 300 if quick else 10**9)
+    repeats = 1 if quick else 3
+    print(f"Sequence: {what}, {duration:.1f} s; {steps} closed-loop steps, {repeats} repeat(s)")
+    print()
+    head = (
+        f"{'N':>4} {'build s':>8} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} "
+        f"{'floor ms':>9} {'constr.':>8} {'cvxpy median ms (max |du|)':>30} {'ratio':>7}"
+    )
+    print(head)
+    print("-" * len(head))
+    for n in HORIZONS:
+        cfg = MPCConfig(horizon=n)
+        t = time.perf_counter()
+        mpc = TaskSpaceMPC(cfg)
+        build = time.perf_counter() - t
+        problems, _, active = closed_loop(mpc, window, steps)
+        times = replay(mpc, problems, repeats)
+        med, p99, mx = ms(times)
+        floor = 1e3 * floor_time(mpc, problems, repeats)
+        base = ""
+        ratio = ""
+        if not ARGS.no_cvxpy and n <= (40 if quick else 100):
+            sub = problems if n <= 40 else problems[:: max(1, len(problems) // 300)]
+            parts = []
+            # Clarabel on the criterion scaled by 1 / W_y (accurate); OSQP as written in eq. 8.
+            for solver, scale in (("CLARABEL", 1.0 / cfg.w_track), ("OSQP", 1.0)):
+                btimes, diff = cvxpy_baseline(cfg, sub, solver, scale=scale)
+                bmed = ms(btimes)[0]
+                parts.append(f"{solver[:3].lower()} {bmed:.2f} ({diff:.0e})")
+                if solver == "CLARABEL":
+                    ratio = f"{bmed / med:.0f}x"
+            base = ", ".join(parts)
+        print(
+            f"{n:>4} {build:>8.2f} {med:>10.4f} {p99:>8.4f} {mx:>8.3f} {floor:>9.4f} "
+            f"{np.mean(active > 0):>7.0%} {base:>30} {ratio:>7}"
+        )
+    print()
+    print(
+        "median/p99/max: TaskSpaceMPC.solve over the sequence; floor: one mat-vec of the "
+        "unconstrained input gain;\nconstr.: share of solves with an active bound; cvxpy: the "
+        "sparse QP with Parameters, warm (cla = Clarabel, osq = OSQP), in brackets the largest\n"
+        "difference of its u from ours [m/s^2]; ratio: cvxpy+Clarabel "
+        "median / ours. Targets: N=40 median <= 0.05 ms, p99 <= 0.25 ms, >= 50x; N=400 median "
+        "<= 1.5 ms."
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
