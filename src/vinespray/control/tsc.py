@@ -112,15 +112,18 @@ class TaskSpaceController:
         *,
         y_desired: float | None = None,
         dt: float | None = None,
+        kinematics: tuple[FloatArray, float, FloatArray] | None = None,
     ) -> TaskSpaceResult:
         """One control step: MPC velocities ``v_x``, ``v_z`` [m/s] of the spray frame -> qdot.
 
         ``v_x`` is the arm's share of the spray frame's x velocity (the paper's p_A,x rate) and
         ``v_z`` its z velocity, both relative to the arm base. ``y_desired`` [m] is the target y of
         the spray frame in the arm-base frame (default: the canopy plane, ``RobotConfig``).
+        ``kinematics`` is ``arm.evaluate(q)`` for this ``q`` when the caller has it already (saves
+        a forward-kinematics pass on the hot path).
         """
         q = np.array(q, dtype=float)
-        p, roll, jac = self.arm.evaluate(q)
+        p, roll, jac = self.arm.evaluate(q) if kinematics is None else kinematics
         p_arm_spray = p.copy()
         y_d = self.y_desired if y_desired is None else float(y_desired)
         v_d = self.spray_task.velocity(

@@ -196,8 +196,9 @@ class SprayController:
     # ------------------------------------------------------------------ internals
     def _measure(self, fb: Feedback) -> None:
         """Spray frame position [m] in the world and the MPC's measured positions."""
-        self._p_arm_spray = self.arm.spray_position(fb.q)
-        self._roll = float(self.arm.roll(fb.q))
+        self._kinematics = self.arm.evaluate(fb.q)  # (p (3,), roll, J (4, 7)), reused by the QP
+        self._p_arm_spray = self._kinematics[0]
+        self._roll = float(self._kinematics[1])
         p = self.info.p_world_spray
         p[0] = fb.p_base + self._mount[0] + self._p_arm_spray[0]
         p[1] = self._mount[1] + self._p_arm_spray[1]
@@ -293,7 +294,12 @@ class SprayController:
         t0 = time.perf_counter()
         try:
             res = self.tsc.track(  # type: ignore[attr-defined]
-                fb.q, v_ax, v_sz, y_desired=self._p_sy_arm, dt=self._dt
+                fb.q,
+                v_ax,
+                v_sz,
+                y_desired=self._p_sy_arm,
+                dt=self._dt,
+                kinematics=self._kinematics,
             )
         except SolverError as exc:
             self._latched = f"task-space QP failed: {exc}"
