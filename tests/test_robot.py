@@ -339,3 +339,14 @@ def test_settings_are_validated():
     assert cfg.sprayer.spray_distance == 0.3 and cfg.canopy_y == 0.8
     with pytest.raises(ConfigError, match=r"sprayer\.nozzle"):
         from_mapping(RobotConfig, {"sprayer": {"nozzle": 1}})
+
+
+def test_spray_point_direction_matches_the_pose() -> None:
+    arm = Gen3Sprayer()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = arm.q_preferred + rng.normal(0.0, 0.3, 7)
+        p, d = arm.spray_point_direction(q)
+        pose = arm.spray_pose(q)
+        assert np.allclose(p, pose[:3, 3], atol=1e-15)
+        assert np.allclose(d, pose[:3, 2], atol=1e-15)

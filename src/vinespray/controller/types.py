@@ -21,7 +21,7 @@ class Status(enum.Enum):
     FINISHED = "finished"  # the reference has passed the end of the row and the robot is at rest
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Feedback:
     """One measurement of the robot, as the controller sees it.
 
@@ -35,7 +35,7 @@ class Feedback:
     v_base: float = 0.0  # [m/s] base velocity along the row (odometry)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Command:
     """One command to the robot. Always finite and within limits (the controller guarantees it)."""
 

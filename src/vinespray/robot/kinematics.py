@@ -155,6 +155,13 @@ class Gen3Sprayer:
         self._set(q)
         return self._p_spray.copy()
 
+    def spray_point_direction(self, q: ArrayLike) -> tuple[list[float], list[float]]:
+        """Spray frame origin [m] and unit spray direction in the arm-base frame, as plain lists
+        of 3 floats, from one forward-kinematics pass (cheap, for logging every step)."""
+        self._set(q)
+        r = self._r_spray
+        return self._p_spray.tolist(), [float(r[2]), float(r[5]), float(r[8])]
+
     def spray_direction(self, q: ArrayLike) -> FloatArray:
         """(3,) unit spray direction (the spray frame's z axis) in the arm-base frame."""
         self._set(q)

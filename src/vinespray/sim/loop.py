@@ -140,7 +140,7 @@ def simulate(
     pending: deque[Command] = deque()
     events: list[tuple[float, str, str]] = []
     stop_faults = [f for f in sim.faults if f.kind == "stop"]
-    mount = arm.mount_offset
+    mount_x, mount_y, mount_z = arm.mount_offset.tolist()
     last_status = (ctl.status, ctl.reason)
     next_progress = 1.0
     zero = np.zeros(7)
@@ -166,7 +166,7 @@ def simulate(
         if (cmd.status, cmd.reason) != last_status:
             last_status = (cmd.status, cmd.reason)
             events.append((t, cmd.status.value, cmd.reason))
-        pose = arm.spray_pose(q)
+        p_arm, d_arm = arm.spray_point_direction(q)
         info = ctl.info
         p_meas = info.p_world_spray
         rec.append(
@@ -182,12 +182,10 @@ def simulate(
                 float(cmd.pump),
                 0.0,  # ref_pump, below
                 float(STATUS_CODES[cmd.status]),
-                pose[0, 3] + mount[0] + p_base,
-                pose[1, 3] + mount[1],
-                pose[2, 3] + mount[2],
-                pose[0, 2],
-                pose[1, 2],
-                pose[2, 2],
+                p_arm[0] + mount_x + p_base,
+                p_arm[1] + mount_y,
+                p_arm[2] + mount_z,
+                *d_arm,
                 p_meas[0],
                 p_meas[1],
                 p_meas[2],
