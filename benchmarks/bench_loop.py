@@ -49,10 +49,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     rows = ["paper_row"] if args.quick else args.rows.split(",")
-    print(f"# closed loop on {_cpu()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}, "
-          f"numpy {np.__version__}")
-    print(f"{'row':<14} {'plant':<10} {'sim [s]':>8} {'wall [s]':>9} {'RTF':>7} "
-          f"{'MPC med/p99 [ms]':>17} {'TSC med/p99 [ms]':>17} {'log [MB]':>9} {'RSS+ [MB]':>10}")
+    print(
+        f"# closed loop on {_cpu()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}, "
+        f"numpy {np.__version__}"
+    )
+    print(
+        f"{'row':<14} {'plant':<10} {'sim [s]':>8} {'wall [s]':>9} {'RTF':>7} "
+        f"{'MPC med/p99 [ms]':>17} {'TSC med/p99 [ms]':>17} {'log [MB]':>9} {'RSS+ [MB]':>10}"
+    )
     for name in rows:
         row = load_row(ROWS / f"{name}.yaml")
         for plant in args.plants.split(","):
@@ -70,8 +74,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{run.realtime_factor:6.1f}x "
                 f"{np.median(mpc):8.3f}/{np.percentile(mpc, 99):<8.3f} "
                 f"{np.median(tsc):8.3f}/{np.percentile(tsc, 99):<8.3f} "
-                f"{log_mb:9.1f} {grown:10.1f}"
-                + ("" if run.finished else "  NOT FINISHED")
+                f"{log_mb:9.1f} {grown:10.1f}" + ("" if run.finished else "  NOT FINISHED")
             )
     return 0
 
