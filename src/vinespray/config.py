@@ -34,7 +34,9 @@ class RunConfig:
     robot: RobotConfig = field(default_factory=RobotConfig)
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     mpc: MPCConfig = field(default_factory=MPCConfig)
-    tsc: TaskSpaceConfig = field(default_factory=TaskSpaceConfig)
+    #: the paper's gains, but K_P,y = 5 /s: at 100 Hz the y loop can be stiffer than the paper's
+    #: 0.9 /s (tuned for 10 Hz), which holds the spray frame on the canopy plane 4x closer
+    tsc: TaskSpaceConfig = field(default_factory=lambda: TaskSpaceConfig(k_y=5.0))
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     nozzle: NozzleConfig = field(default_factory=NozzleConfig)
@@ -57,7 +59,10 @@ class RunConfig:
 def paper_config() -> RunConfig:
     """The paper's set-up: its MPC weights and gains, MPC and task-space control both at 10 Hz
     with one Jacobian per MPC step, no position feedback between MPC steps."""
-    return RunConfig(controller=ControllerConfig(control_rate=10.0, plan_feedback=0.0))
+    return RunConfig(
+        tsc=TaskSpaceConfig(),
+        controller=ControllerConfig(control_rate=10.0, plan_feedback=0.0),
+    )
 
 
 PRESETS = {"default": RunConfig, "paper": paper_config}

@@ -59,7 +59,9 @@ class StepInfo:
     tau: float = 0.0  # [s] reference time (advances only while running)
     p_world_spray: FloatArray = field(default_factory=lambda: np.zeros(3))  # measured [m]
     roll: float = 0.0  # [rad] measured roll of the spray frame
-    p_star: FloatArray = field(default_factory=lambda: np.zeros(2))  # planned [p_Sx, p_Sz] now
+    #: [m] planned [p_Sx, p_Sz] for now, by the plan made before this step (the paper's p_S*:
+    #: at an MPC step, the end of the previous solution's first step); NaN without a plan
+    p_star: FloatArray = field(default_factory=lambda: np.zeros(2))
     p_base_plan: float = 0.0  # [m] planned base position now
     p_arm_x_plan: float = 0.0  # [m] planned arm x offset now
     mpc_solved: bool = False  # an MPC solve ran in this step
@@ -188,6 +190,7 @@ class SprayController:
             self.status, self.reason = Status.FINISHED, ""
             return self._stopping_command(now, dt)
         if self._tau >= self._next_mpc - 1e-9 or self._plan_x is None:
+            self._record_plan_now()  # p_S*: what the previous plan predicted for this instant
             self._replan(fb, now)
             if self.status is Status.STOPPING:
                 return self._stopping_command(now, dt)
@@ -274,6 +277,18 @@ class SprayController:
         vel = [x[3] + u[0] * s_k, x[4] + u[1] * s_k, x[5] + u[2] * s_k]
         return pos, vel
 
+    def _record_plan_now(self) -> None:
+        """Log the current plan's prediction for this instant (NaN when there is no plan)."""
+        info = self.info
+        planned = None if self._plan_x is None else self._plan_at(self._tau - self._plan_tau)
+        if planned is None:
+            info.p_base_plan = info.p_arm_x_plan = math.nan
+            info.p_star[:] = math.nan
+        else:
+            pos = planned[0]
+            info.p_base_plan, info.p_arm_x_plan = pos[0], pos[1]
+            info.p_star[0], info.p_star[1] = pos[0] + pos[1], pos[2]
+
     def _track(self, fb: Feedback, now: float, dt: float) -> Command:
         s_now = self._tau - self._plan_tau
         planned = self._plan_at(s_now)
@@ -286,11 +301,12 @@ class SprayController:
         _, v_mid = ahead
         info = self.info
         p = info.p_world_spray
-        info.p_base_plan, info.p_arm_x_plan = float(pos[0]), float(pos[1])
-        info.p_star[0], info.p_star[1] = pos[0] + pos[1], pos[2]
+        if not info.mpc_solved:
+            info.p_base_plan, info.p_arm_x_plan = pos[0], pos[1]
+            info.p_star[0], info.p_star[1] = pos[0] + pos[1], pos[2]
         k_fb = self.config.plan_feedback
-        v_ax = v_mid[1] + k_fb * (info.p_star[0] - p[0])
-        v_sz = v_mid[2] + k_fb * (info.p_star[1] - p[2])
+        v_ax = v_mid[1] + k_fb * (pos[0] + pos[1] - p[0])
+        v_sz = v_mid[2] + k_fb * (pos[2] - p[2])
         t0 = time.perf_counter()
         try:
             res = self.tsc.track(  # type: ignore[attr-defined]

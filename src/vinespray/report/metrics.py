@@ -71,7 +71,8 @@ def tracking_mask(run: SimRun) -> BoolArray:
     c = run.columns
     status = c["status"]
     tau = c["tau"]
-    return np.isin(status, _RUNNING) & (tau > 0.0) & (tau <= run.reference.duration)
+    planned = np.isfinite(c["p_star"]).all(axis=1)
+    return np.isin(status, _RUNNING) & (tau > 0.0) & (tau <= run.reference.duration) & planned
 
 
 def tracking_errors(run: SimRun) -> tuple[FloatArray, FloatArray, BoolArray]:
