@@ -3,6 +3,7 @@ spray dose. Only this module (and figure5) imports matplotlib; it uses the Agg b
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 from typing import Any
 
@@ -52,34 +53,51 @@ def spray_angles(d_world_spray: FloatArray) -> tuple[FloatArray, FloatArray]:
     return pitch, yaw
 
 
+def _panels(x_min: float, x_max: float, *, width: float = 8.0) -> list[tuple[float, float]]:
+    """Split [x_min, x_max] into equal panels no wider than ``width`` [m] (long rows)."""
+    n = max(1, int(np.ceil((x_max - x_min) / width)))
+    edges = np.linspace(x_min, x_max, n + 1)
+    return [(float(a), float(b)) for a, b in itertools.pairwise(edges)]
+
+
 def plot_tracking(run: SimRun, path: Path, *, against: str) -> Path:
-    """Spray path in the row plane against the reference (Fig. 10) or against p_S* (Fig. 11)."""
+    """Spray path in the row plane against the reference (Fig. 10) or against p_S* (Fig. 11).
+
+    Long rows are drawn in stacked panels of at most 8 m each."""
     plt = _plt()
     c = run.columns
     mask = tracking_mask(run)
-    fig, ax = plt.subplots(figsize=(12, 3.8))
-    _band_lines(ax, run)
     if against == "reference":
-        target, label, title = (
-            c["y_ref"],
-            r"reference $p_S^{Ref}$",
-            "Spray frame vs the lawnmower reference (cf. paper Fig. 10)",
-        )
+        target, label = c["y_ref"], r"reference $p_S^{Ref}$"
+        title = "Spray frame vs the lawnmower reference (cf. paper Fig. 10)"
     else:
-        target, label, title = (
-            c["p_star"],
-            r"MPC plan $p_S^*$",
-            "Spray frame vs the MPC's optimal trajectory (cf. paper Fig. 11)",
-        )
-    ax.plot(target[mask, 0], target[mask, 1], color=REF_COLOR, lw=1.2, label=label)
+        target, label = c["p_star"], r"MPC plan $p_S^*$"
+        title = "Spray frame vs the MPC's optimal trajectory (cf. paper Fig. 11)"
     p = c["p_spray_meas"]
-    ax.plot(p[mask, 0], p[mask, 2], color=MEAS_COLOR, lw=0.7, ls="--", label=r"measured $p_S$")
-    ax.set_xlabel("x along the row [m]")
-    ax.set_ylabel("z height [m]")
-    ax.set_title(title)
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(loc="upper right", fontsize=8, ncol=4)
-    ax.grid(alpha=0.3)
+    x_lo = min(float(np.nanmin(p[:, 0])), run.row.start) - 0.1
+    x_hi = max(float(np.nanmax(p[:, 0])), run.row.end) + 0.1
+    panels = _panels(x_lo, x_hi)
+    span = max(b - a for a, b in panels)
+    z_hi = run.row.z_max + 0.15
+    fig, axes = plt.subplots(
+        len(panels),
+        1,
+        figsize=(min(14.0, 2.0 + 1.5 * span), 0.6 + 2.6 * len(panels)),
+        squeeze=False,
+    )
+    for i, (ax, (a, _)) in enumerate(zip(axes[:, 0], panels, strict=True)):
+        _band_lines(ax, run)
+        ax.plot(target[mask, 0], target[mask, 1], color=REF_COLOR, lw=1.2, label=label)
+        ax.plot(p[mask, 0], p[mask, 2], color=MEAS_COLOR, lw=0.7, ls="--", label=r"measured $p_S$")
+        ax.set_xlim(a, a + span)
+        ax.set_ylim(0.0, z_hi)
+        ax.set_ylabel("z [m]")
+        ax.grid(alpha=0.3)
+        if i == 0:
+            ax.set_title(title)
+            ax.legend(loc="lower right", fontsize=8, ncol=4)
+    axes[-1, 0].set_xlabel("x along the row [m]")
+    fig.tight_layout()
     return _save(fig, path)
 
 
