@@ -5,7 +5,7 @@ run in closed loop on its own nominal model (``x(k+1) = A x(k) + B u0``, 10 Hz) 
 solve per step, warm started as in operation. For each horizon it prints the median, p99 and max
 wall time of :meth:`TaskSpaceMPC.solve` over the sequence (repeated), the floor (one mat-vec of
 the unconstrained input gain), and for short horizons the same QPs solved by a cvxpy formulation
-re-solved with Parameters (warm), side by side with the ratio.
+re-solved with Parameters (warm, Clarabel), side by side with the ratio.
 
 Usage: ``python benchmarks/bench_mpc.py [--quick] [--blas-threads K]``. BLAS threads default to
 1: these are small matrix-vector products, which BLAS threads only slow down on a 2-core
@@ -198,13 +198,13 @@ def main() -> int:
     print(machine_info())
     window, duration, what = reference_source()
     dt = MPCConfig().dt
-    steps = min(int(duration / dt), 300 if quick else 10**9)
+    steps = min(int(duration / dt), 600 if quick else 10**9)
     repeats = 1 if quick else 3
     print(f"Sequence: {what}, {duration:.1f} s; {steps} closed-loop steps, {repeats} repeat(s)")
     print()
     head = (
         f"{'N':>4} {'build s':>8} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} "
-        f"{'floor ms':>9} {'constr.':>8} {'cvxpy median ms (max |du|)':>30} {'ratio':>7}"
+        f"{'floor ms':>9} {'constr.':>8} {'cvxpy ms (max |du|)':>21} {'ratio':>7}"
     )
     print(head)
     print("-" * len(head))
@@ -217,31 +217,25 @@ def main() -> int:
         times = replay(mpc, problems, repeats)
         med, p99, mx = ms(times)
         floor = 1e3 * floor_time(mpc, problems, repeats)
-        base = ""
-        ratio = ""
+        base = ratio = ""
         if not ARGS.no_cvxpy and n <= (40 if quick else 100):
             sub = problems if n <= 40 else problems[:: max(1, len(problems) // 300)]
-            parts = []
-            # Clarabel on the criterion scaled by 1 / W_y (accurate); OSQP as written in eq. 8.
-            for solver, scale in (("CLARABEL", 1.0 / cfg.w_track), ("OSQP", 1.0)):
-                btimes, diff = cvxpy_baseline(cfg, sub, solver, scale=scale)
-                bmed = ms(btimes)[0]
-                parts.append(f"{solver[:3].lower()} {bmed:.2f} ({diff:.0e})")
-                if solver == "CLARABEL":
-                    ratio = f"{bmed / med:.0f}x"
-            base = ", ".join(parts)
+            # Clarabel, on the criterion scaled by 1 / W_y (it needs that to be accurate).
+            btimes, diff = cvxpy_baseline(cfg, sub, "CLARABEL", scale=1.0 / cfg.w_track)
+            bmed = ms(btimes)[0]
+            base = f"{bmed:.3f} ({diff:.0e})"
+            ratio = f"{bmed / med:.0f}x"
         print(
             f"{n:>4} {build:>8.2f} {med:>10.4f} {p99:>8.4f} {mx:>8.3f} {floor:>9.4f} "
-            f"{np.mean(active > 0):>7.0%} {base:>30} {ratio:>7}"
+            f"{np.mean(active > 0):>7.0%} {base:>21} {ratio:>7}"
         )
     print()
     print(
         "median/p99/max: TaskSpaceMPC.solve over the sequence; floor: one mat-vec of the "
         "unconstrained input gain;\nconstr.: share of solves with an active bound; cvxpy: the "
-        "sparse QP with Parameters, warm (cla = Clarabel, osq = OSQP), in brackets the largest\n"
-        "difference of its u from ours [m/s^2]; ratio: cvxpy+Clarabel "
-        "median / ours. Targets: N=40 median <= 0.05 ms, p99 <= 0.25 ms, >= 50x; N=400 median "
-        "<= 1.5 ms."
+        "sparse QP with Parameters, warm, Clarabel: median,\nin brackets the largest difference "
+        "of its u from ours [m/s^2]; ratio: cvxpy median / ours.\nTargets: N=40 median <= 0.05 "
+        "ms, p99 <= 0.25 ms, >= 50x; N=400 median <= 1.5 ms."
     )
     return 0
 

@@ -321,6 +321,31 @@ def test_many_active_bounds_and_custom_bounds() -> None:
     np.testing.assert_allclose(sol.x[1:][codes == 1], np.broadcast_to(hi, codes.shape)[codes == 1])
 
 
+def test_equality_bound_and_dependent_active_rows() -> None:
+    """v_Sz held at 0 (x_min = x_max) and a base that may not reverse (a_Bx >= 0, v_Bx >= 0)
+    while the reference goes backwards: many active rows are linearly dependent
+    (v(k+1) = v(k) + T a(k) with all three on a bound). Cold and warm solves agree with the
+    independent QP."""
+    inf = INF
+    cfg = MPCConfig(
+        horizon=30,
+        u_min=(0.0, -1.5, -1.5),
+        x_min=(-inf, -0.3, 0.2, 0.0, -0.5, 0.0),
+        x_max=(inf, 0.3, 1.9, 0.2, 0.5, 0.0),
+    )
+    x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    t = cfg.dt * np.arange(1, 31)
+    y_ref = np.stack([-0.5 - 0.2 * t + 0.5 * (t > 1.5) * (t - 1.5), 1.3 + 0 * t], axis=1)
+    sol = assert_matches_reference(cfg, x0, y_ref, soft=False)
+    np.testing.assert_allclose(sol.x[:, 2], 1.0, atol=1e-9)  # the height cannot move
+    assert np.all(sol.u[:, 0] >= -1e-12) and sol.n_active >= 40
+    mpc = TaskSpaceMPC(cfg)
+    cold = mpc.solve(x0, y_ref, warm_start=False)
+    again = mpc.solve(x0, y_ref)  # warm, from the (shifted) previous set
+    np.testing.assert_allclose(again.u, cold.u, atol=1e-9)
+    np.testing.assert_allclose(cold.u, sol.u, atol=1e-9)
+
+
 def test_unbounded_config_is_the_least_squares_solution() -> None:
     cfg = MPCConfig(
         horizon=12,

@@ -22,10 +22,13 @@ range) and repairs the most violated optimality condition at each major iteratio
 multiplier along the direction that keeps the active rows on their bounds, until a full step
 puts the row on its bound or another active multiplier reaches a limit (0 or ``rho``), which
 drops or saturates that row. The dual objective rises at every step, so it ends after finitely
-many steps (an iteration limit guards against rounding). It starts from any guessed active set
-(warm start): the guess is solved exactly with a Cholesky factorisation, rows with out-of-range
-multipliers leave it, and in the common case that is already the optimum. After iterations the
-active rows are made exact by iterative refinement.
+many steps (an iteration limit guards against rounding).
+
+It starts from any guessed active set (warm start). The guess is solved exactly with a Cholesky
+factorisation; rows with out-of-range multipliers leave it; a round or two adds every violated
+row at once. In the common case that already is the optimum, and the iterations above only
+finish the rest. Their final active set is solved afresh, so the result is exact to rounding
+(iterative refinement instead, where that set is numerically dependent).
 """
 
 from __future__ import annotations
@@ -43,6 +46,8 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 _DEPENDENT = 1e-11  # a row whose Schur complement is below this fraction of D_pp is dependent
+_POLISHES = 5  # exact re-solves of the final active set before giving up
+_SINGLE_DROPS = 3  # passes of a guess that drop one row before all out-of-range rows go
 _EMPTY_I = np.zeros(0, dtype=np.intp)
 _EMPTY_F = np.zeros(0)
 _EMPTY_I.flags.writeable = False
@@ -234,6 +239,7 @@ class DualActiveSet:
         dependent rows (``D[A, A]`` not positive definite)."""
         d, rho = self.d, self.rho
         base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
+        passes = 0
         while act.size:
             rows = d[act]
             target = np.where(side > 0, self.lo[act], self.hi[act])
@@ -246,12 +252,21 @@ class DualActiveSet:
             j = int(bad.argmax())
             if bad[j] <= 0.0:
                 return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows)
-            # The row furthest out of range leaves: saturated if above rho, else inactive.
-            if q[j] > rho_a[j]:
-                sat = np.append(sat, act[j])
-                sat_side = np.append(sat_side, side[j])
-                base = base + (side[j] * rho_a[j]) * rows[j]
-            act, side = np.delete(act, j), np.delete(side, j)
+            # The row furthest out of range leaves (saturated if above rho, else inactive); after
+            # a few such passes, all rows out of range leave at once (bounds the work).
+            passes += 1
+            out = np.zeros(act.size, dtype=bool)
+            if passes <= _SINGLE_DROPS:
+                out[j] = True
+            else:
+                out |= bad > 0.0
+            high = out & (q > rho_a)
+            if high.any():
+                sat = np.concatenate((sat, act[high]))
+                sat_side = np.concatenate((sat_side, side[high]))
+                base = base + (side[high] * rho_a[high]) @ rows[high]
+            keep = ~out
+            act, side = act[keep], side[keep]
         no_rows = d[_EMPTY_I]
         return _Start(_EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy())
 
@@ -346,13 +361,13 @@ class DualActiveSet:
         act = self._act
         inf = math.inf
         iterations = 0
-        refinements = 0
+        polishes = 0
         while True:
             p = int(viol.argmax())
             if viol[p] <= tol:
-                v, ok = self._refine(v_unc, sat)
-                refinements += 1
-                if ok or refinements > 3:
+                v, ok = self._polish(v_unc, sat)
+                polishes += 1
+                if ok or polishes > _POLISHES:
                     return (SolveStatus.OPTIMAL if ok else SolveStatus.NUMERICAL), iterations, v
                 viol = self._violations(v, sat)
                 continue
@@ -423,9 +438,35 @@ class DualActiveSet:
                     sat[j_row] = j_side
             viol = self._violations(v, sat)
 
+    def _polish(self, v_unc: FloatArray, sat: dict[int, int]) -> tuple[FloatArray, bool]:
+        """Solve the final active set afresh (Cholesky), so the result is exact: rows whose
+        multiplier came out of range leave, and ``ok`` tells whether every condition holds; if
+        not, the kept state is reloaded for more iterations. A numerically dependent set falls
+        back to iterative refinement with the kept inverse."""
+        act = self._act
+        k = act.k
+        s_idx = np.fromiter(sat.keys(), dtype=np.intp, count=len(sat))
+        s_side = np.fromiter(sat.values(), dtype=np.intp, count=len(sat))
+        st = self._consistent(v_unc, act.idx[:k].copy(), act.side[:k].copy(), s_idx, s_side)
+        if st is None:
+            return self._refine(v_unc, sat)
+        viol = self._start_violations(st)
+        ok = bool(viol.size == 0 or viol.max() <= self.tol)
+        changed = st.act.size != k or st.sat.size != s_idx.size
+        if changed or not ok:
+            inv = _inverse_from_cholesky(st.chol) if st.act.size else np.zeros((0, 0))
+        else:
+            inv = act.inv
+        act.load(st, inv)
+        sat.clear()
+        sat.update(zip(st.sat.tolist(), st.sat_side.tolist(), strict=True))
+        return st.v, ok
+
     def _refine(self, v_unc: FloatArray, sat: dict[int, int]) -> tuple[FloatArray, bool]:
-        """Recompute the outputs from scratch and make the active rows exact; ``ok`` when every
-        condition holds within the tolerance."""
+        """For a numerically dependent active set: recompute the outputs from scratch and put the
+        active rows on their bounds by iterative refinement (the kept inverse, then least
+        squares). The primal result is unique even where the multipliers are not; ``ok`` when
+        every row is within the tolerance."""
         d, rho = self.d, self.rho
         act = self._act
         k = act.k
@@ -437,6 +478,7 @@ class DualActiveSet:
             base = v_unc
         if k == 0:
             v = base.copy()
+            res_max = 0.0
         else:
             idx = act.idx[:k]
             rows = act.rows[:k]
@@ -446,16 +488,15 @@ class DualActiveSet:
             v = base + mu @ rows
             for attempt in range(4):
                 res = target - v[idx]
-                if np.abs(res).max() <= 1e-3 * self.tol:
+                res_max = float(np.abs(res).max())
+                if res_max <= 1e-3 * self.tol:
                     break
-                if attempt == 2:
-                    # The kept inverse has drifted: refresh it.
-                    chol, info = lapack.dpotrf(d[idx][:, idx], lower=0)
-                    if info != 0:
-                        return v, False
-                    act.inv = _inverse_from_cholesky(chol)
-                mu += act.inv @ res
+                if attempt < 2:
+                    mu += act.inv @ res
+                else:
+                    mu += np.linalg.lstsq(rows[:, idx], res, rcond=1e-13)[0]
                 v = base + mu @ rows
+                res_max = float(np.abs(target - v[idx]).max())
             act.q[:k] = side * mu
         viol = self._violations(v, sat)
-        return v, bool(viol.max() <= self.tol)
+        return v, bool(viol.max() <= self.tol and res_max <= self.tol)

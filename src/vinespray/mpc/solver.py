@@ -195,11 +195,11 @@ class _Axis:
         if prev is None:
             return None
         n = self.n_steps
+        # shift by one step, but a bound active at the last step stays at the last step
         step = prev.active % n
-        last = step == n - 1
         keep = step != 0
-        active = np.concatenate((prev.active[keep] - 1, prev.active[last]))
-        side = np.concatenate((prev.side[keep], prev.side[last]))
+        active = prev.active[keep] - (step[keep] != n - 1)
+        side = prev.side[keep]
         saturated, saturated_side = prev.saturated, prev.saturated_side
         if saturated.size:
             keep = saturated % n != 0
@@ -240,6 +240,7 @@ class TaskSpaceMPC:
         weight[_U_ROWS] = np.square(np.asarray(cfg.w_accel))[:, None]
         weight[_X_ROWS[1]] = cfg.w_arm_offset**2
         self._weight = weight.reshape(-1)
+        log.debug("TaskSpaceMPC(N=%d): dense gain %s", n, self._dense)
 
     # -- public --------------------------------------------------------------------------------
 
@@ -331,6 +332,8 @@ class TaskSpaceMPC:
             results.append((ax, res))
             z[ax.rows] = res.v
         sol = self._finish(z, x0, y_ref, t_start, status, iterations, results)
+        if status is not SolveStatus.OPTIMAL:
+            log.warning("MPC solve ended %s after %d iterations", status.value, iterations)
         if check and status is not SolveStatus.OPTIMAL:
             raise SolverError(
                 f"MPC solve failed: {status.value} after {iterations} iterations",
