@@ -50,8 +50,8 @@ def test_every_case_starts_at_rest_and_follows_the_reference(cases) -> None:
         assert abs(case.p_sx[-1] - ref.vertices[-1, 0]) < 0.05
 
 
-def test_write_figure5(tmp_path: Path) -> None:
-    paths = write_figure5(tmp_path / "out")
+def test_write_figure5(tmp_path: Path, cases) -> None:
+    paths = write_figure5(tmp_path / "out", cases=cases)
     assert [p.name for p in paths] == [PNG_NAME, TABLE_NAME]
     png = paths[0].read_bytes()
     assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 20_000

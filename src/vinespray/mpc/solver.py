@@ -25,6 +25,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NoReturn
 
 import numpy as np
 import scipy.linalg
@@ -188,14 +189,14 @@ class _Axis:
         self.warm: ActiveSetResult | None = None
 
     def warm_guess(self) -> Guess | None:
-        """The previous active and saturated sets shifted one step earlier. A bound active at
-        the last step is guessed active at the new last step too (the usual end-of-horizon
-        pattern); a wrong guess costs one exact re-solve, never accuracy."""
+        """The previous active and saturated sets shifted one step earlier, except that a bound
+        active at the last step stays at the last step (the usual end-of-horizon pattern, e.g.
+        the arm offset reaching its bound at the end). A wrong guess costs exact re-solves,
+        never accuracy."""
         prev = self.warm
         if prev is None:
             return None
         n = self.n_steps
-        # shift by one step, but a bound active at the last step stays at the last step
         step = prev.active % n
         keep = step != 0
         active = prev.active[keep] - (step[keep] != n - 1)
@@ -290,12 +291,16 @@ class TaskSpaceMPC:
         if yra.shape != (n, 2):
             raise MPCInputError(f"y_ref: shape {yra.shape}, expected ({n}, 2) for horizon {n}")
         theta = np.concatenate((x0a, yra.reshape(-1)))
-        finite = np.isfinite(theta)
-        if not finite.all():
-            i = int(np.argmin(finite))
-            where = f"x0[{i}]" if i < 6 else f"y_ref[{(i - 6) // 2}, {(i - 6) % 2}]"
-            raise MPCInputError(f"{where} = {theta[i]}: must be finite")
+        if not np.isfinite(theta).all():
+            self._check_finite(theta)
         return x0a, yra, theta
+
+    @staticmethod
+    def _check_finite(theta: FloatArray) -> NoReturn:
+        """Raise :class:`MPCInputError` naming the first non-finite value of ``theta``."""
+        i = int(np.argmin(np.isfinite(theta)))
+        where = f"x0[{i}]" if i < 6 else f"y_ref[{(i - 6) // 2}, {(i - 6) % 2}]"
+        raise MPCInputError(f"{where} = {theta[i]}: must be finite")
 
     def _rollout_axis(self, ax: _Axis, theta: FloatArray) -> FloatArray:
         """One axis' rows (3 nc N) at its unconstrained optimum: its inputs from the gain, the

@@ -183,10 +183,11 @@ def plot_figure5(cases: dict[str, Figure5Case], path: Path) -> Path:
     return path
 
 
-def write_figure5(out_dir: Path) -> list[Path]:
-    """Compute Figure 5 and write ``figure5.png`` and ``figure5_table1.md`` into ``out_dir``."""
+def write_figure5(out_dir: Path, *, cases: dict[str, Figure5Case] | None = None) -> list[Path]:
+    """Write ``figure5.png`` and ``figure5_table1.md`` into ``out_dir`` (computing the cases
+    with :func:`figure5_cases` unless given)."""
     out = Path(out_dir)
-    cases = figure5_cases()
+    cases = figure5_cases() if cases is None else cases
     png = plot_figure5(cases, out / PNG_NAME)
     table = out / TABLE_NAME
     with atomic_write(table) as fh:
