@@ -1,0 +1,85 @@
+"""Settings of the two ROS nodes, read from their private parameters (``~row``, ``~config``, ...).
+
+Plain frozen dataclasses (no ROS needed): :func:`vinespray.schema.from_mapping` builds them from
+the node's private parameter dictionary, so an unknown or mistyped parameter is an error that
+names it (``~lockstep_timeout = 'x': expected a number``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+from vinespray.ros.names import BASE_FRAME, JOINT_NAMES, ODOM_FRAME
+from vinespray.schema import require
+
+
+def _require_rate(name: str, value: float, *, allow_zero: bool) -> None:
+    ok = math.isfinite(value) and (value > 0 or (allow_zero and value == 0))
+    require(ok, name, value, "must be >= 0 (0 = off)" if allow_zero else "must be > 0")
+
+
+def _require_joints(joints: tuple[str, ...]) -> None:
+    require(len(joints) == len(JOINT_NAMES), "joints", joints, f"expected {len(JOINT_NAMES)} names")
+    require(len(set(joints)) == len(joints), "joints", joints, "names must be distinct")
+
+
+@dataclass(frozen=True)
+class ControllerNodeSettings:
+    """Private parameters of ``vinespray-ros controller``."""
+
+    row: str  # row file (.yaml or .csv)
+    config: str = ""  # run configuration (YAML); empty: the preset's defaults
+    preset: Literal["default", "paper"] = "default"  # settings to start from without ~config
+    joints: tuple[str, ...] = JOINT_NAMES  # arm joints, in the velocity command's order
+    odom_offset: float = 0.0  # [m] row x of the odometry frame's origin (row x = odom x + this)
+    frame_id: str = ODOM_FRAME  # frame of the published paths and markers
+    status_rate: float = 10.0  # [Hz] diagnostics rate (also published on every change)
+    viz_rate: float = 2.0  # [Hz] MPC plan path rate (0 = off); reference and band are latched
+    clock_timeout: float = 0.5  # [s] wall time without a ROS time update before extrapolating
+    log_dir: str = ""  # write trajectory.csv, metrics.json, events.json here at the end
+    bag: bool = False  # also write run.bag (ROS 1) and run.mcap (ROS 2, CDR) into log_dir
+    exit_when_done: bool = False  # shut the node down once the row is finished
+
+    def __post_init__(self) -> None:
+        require(bool(self.row), "row", self.row, "a row file is required (~row)")
+        _require_joints(self.joints)
+        require(math.isfinite(self.odom_offset), "odom_offset", self.odom_offset, "must be finite")
+        _require_rate("status_rate", self.status_rate, allow_zero=False)
+        _require_rate("viz_rate", self.viz_rate, allow_zero=True)
+        _require_rate("clock_timeout", self.clock_timeout, allow_zero=False)
+        require(not self.bag or bool(self.log_dir), "bag", self.bag, "needs ~log_dir")
+
+
+@dataclass(frozen=True)
+class SimNodeSettings:
+    """Private parameters of ``vinespray-ros sim`` (the simulated robot)."""
+
+    row: str  # row file: the robot starts before its first segment, as in `vinespray run`
+    config: str = ""  # run configuration (YAML); empty: the preset's defaults
+    preset: Literal["default", "paper"] = "default"
+    plant: Literal["", "kinematic", "physics"] = ""  # empty: the configuration's sim.plant
+    rate: float = 0.0  # [Hz] step and publish rate; 0: the configuration's control rate
+    real_time_factor: float = 1.0  # sim seconds per wall second; 0: as fast as possible
+    lockstep: bool = False  # wait for the controller's commands after each step (tests, batch)
+    lockstep_timeout: float = 0.2  # [s] wall time to wait for them before stepping anyway
+    wait_for_controller: float = 30.0  # [s] wall time to wait for a controller (lockstep only)
+    command_timeout: float = 0.5  # [s] sim time: velocities older than this are dropped (zero)
+    publish_clock: bool = True  # be the time source: publish /clock, stamp with sim time
+    # (run the controller with /use_sim_time true); false: stamp with the current ROS time
+    joints: tuple[str, ...] = JOINT_NAMES
+    frame_id: str = ODOM_FRAME  # odometry frame
+    child_frame_id: str = BASE_FRAME  # odometry child frame
+    log: str = ""  # write the robot's own log (.npz) here on shutdown
+    max_duration: float = 0.0  # [s] sim time after which the node stops (0 = never)
+
+    def __post_init__(self) -> None:
+        require(bool(self.row), "row", self.row, "a row file is required (~row)")
+        _require_joints(self.joints)
+        _require_rate("rate", self.rate, allow_zero=True)
+        _require_rate("real_time_factor", self.real_time_factor, allow_zero=True)
+        _require_rate("lockstep_timeout", self.lockstep_timeout, allow_zero=False)
+        _require_rate("wait_for_controller", self.wait_for_controller, allow_zero=True)
+        _require_rate("command_timeout", self.command_timeout, allow_zero=False)
+        _require_rate("max_duration", self.max_duration, allow_zero=True)
