@@ -7,18 +7,14 @@ pure parts (feedback assembly, message conversions) are tested without a master.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import math
-import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
-import xmlrpc.client
 from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
@@ -31,6 +27,7 @@ from vinespray.config import RunConfig
 from vinespray.controller import Status
 from vinespray.report.metrics import run_metrics
 from vinespray.report.trajectory import read_trajectory_csv
+from vinespray.ros.local import LocalRos
 from vinespray.row.io import load_row
 from vinespray.sim.loop import build, simulate
 
@@ -168,12 +165,6 @@ def test_command_and_status_messages() -> None:
 # ------------------------------------------------------------------ processes
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 PROBE = r"""
 import json, sys, time
 import rospy
@@ -218,73 +209,17 @@ rospy.spin()
 """
 
 
-class RosSystem:
-    """A rosmaster on a free port and the processes a test starts against it."""
+class RosSystem(LocalRos):
+    """A private rosmaster and the processes a test starts against it."""
 
     def __init__(self, tmp: Path, *, sim_time: bool) -> None:
+        super().__init__(tmp, sim_time=sim_time, python_path=str(ROOT / "src"))
         self.tmp = tmp
-        self.port = _free_port()
-        self.uri = f"http://127.0.0.1:{self.port}"
-        home = tmp / "ros_home"
-        home.mkdir()
-        src = str(ROOT / "src")
-        self.env = {
-            **os.environ,
-            "ROS_MASTER_URI": self.uri,
-            "ROS_IP": "127.0.0.1",
-            "ROS_HOME": str(home),
-            "ROS_LOG_DIR": str(home / "log"),
-            "PYTHONPATH": os.pathsep.join(p for p in (src, os.environ.get("PYTHONPATH")) if p),
-        }
-        self.env.pop("ROS_HOSTNAME", None)
-        self.procs: dict[str, subprocess.Popen[bytes]] = {}
-        self.start("master", ["rosmaster", "--core", "-p", str(self.port)])
-        self.master = xmlrpc.client.ServerProxy(self.uri)
-        deadline = time.monotonic() + 30.0
-        while True:
-            with contextlib.suppress(OSError):
-                if self.master.getPid("/test")[0] == 1:
-                    break
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"rosmaster did not start: {self.output('master')}")
-            time.sleep(0.1)
-        self.master.setParam("/test", "/use_sim_time", sim_time)
-
-    def start(self, name: str, argv: list[str]) -> subprocess.Popen[bytes]:
-        log = open(self.tmp / f"{name}.log", "wb")
-        proc = subprocess.Popen(argv, env=self.env, stdout=log, stderr=subprocess.STDOUT)
-        log.close()
-        self.procs[name] = proc
-        return proc
-
-    def node(self, name: str, kind: str, *args: str) -> subprocess.Popen[bytes]:
-        argv = [sys.executable, "-m", "vinespray.ros.cli", kind, f"__name:={name}", *args]
-        return self.start(name, argv)
 
     def probe(self, *, inject_at: float = -1.0) -> Path:
         path = self.tmp / "status.jsonl"
         self.start("probe", [sys.executable, "-c", PROBE, str(inject_at), str(path)])
         return path
-
-    def output(self, name: str) -> str:
-        return (self.tmp / f"{name}.log").read_text(errors="replace")[-3000:]
-
-    def stop(self, name: str, *, sig: int = signal.SIGINT, timeout: float = 20.0) -> int:
-        """Stop one process by its pid (``sig``, then SIGKILL after ``timeout`` [s])."""
-        proc = self.procs[name]
-        if proc.poll() is None:
-            proc.send_signal(sig)
-            try:
-                proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(10.0)
-        return int(proc.returncode)
-
-    def close(self) -> None:
-        for name in reversed(list(self.procs)):
-            with contextlib.suppress(Exception):
-                self.stop(name, timeout=10.0)
 
 
 @pytest.fixture
@@ -489,6 +424,26 @@ def test_robot_killed_mid_row_stops_the_controller(
 
 # ------------------------------------------------------------------ launch files
 
+CALL = r"""
+import sys
+import rospy
+from std_srvs.srv import Trigger
+rospy.wait_for_service(sys.argv[1], timeout=30)
+print(rospy.ServiceProxy(sys.argv[1], Trigger)().message)
+"""
+
+
+def _call(system: RosSystem, service: str) -> str:
+    out = subprocess.run(
+        [sys.executable, "-c", CALL, service],
+        env=system.env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=True,
+    )
+    return out.stdout.strip()
+
 
 def _launch(system: RosSystem, *args: str) -> subprocess.Popen[bytes]:
     argv = [sys.executable, "-m", "vinespray.ros.cli", "launch", *args]
@@ -518,7 +473,7 @@ def test_paper_launch_file_uses_the_robot_names(ros_sim_time: RosSystem) -> None
         lambda: any(float(s.get("tau_s", 0)) > 0.5 for s in _statuses(status)),
         system,
     )
-    code, _, (pubs, subs, _) = system.master.getSystemState("/test")
+    code, _, (pubs, subs, _) = system.master.getSystemState("/local")
     assert code == 1
     published = {topic: set(nodes) for topic, nodes in pubs}
     subscribed = {topic: set(nodes) for topic, nodes in subs}
@@ -532,4 +487,20 @@ def test_paper_launch_file_uses_the_robot_names(ros_sim_time: RosSystem) -> None
     for topic in ("/my_gen3/joint_states", "/viv/viv_velocity_controller/odom"):
         assert "/sim_robot" in published[topic], topic
         assert "/spray_controller" in subscribed[topic], topic
+    # the stop service stops it safely, the resume service lets it go on
+    seen = len(_statuses(status))
+    assert "stopping safely" in _call(system, "/spray_controller/stop")
+    final = _wait_for(
+        "the stop",
+        lambda: [s for s in _statuses(status)[seen:] if s.get("status") == "stopped"],
+        system,
+    )[-1]
+    assert final["reason"] == "stop requested over ROS (~stop)" and final["pump"] == "False"
+    seen = len(_statuses(status))
+    assert "resuming" in _call(system, "/spray_controller/resume")
+    _wait_for(
+        "the controller to resume",
+        lambda: any(s.get("status") == "running" for s in _statuses(status)[seen:]),
+        system,
+    )
     assert system.stop("launch") == 0, system.output("launch")
