@@ -189,18 +189,26 @@ class _Axis:
         self.warm: ActiveSetResult | None = None
 
     def warm_guess(self) -> Guess | None:
-        """The previous active and saturated sets shifted one step earlier, except that a bound
-        active at the last step stays at the last step (the usual end-of-horizon pattern, e.g.
-        the arm offset reaching its bound at the end). A wrong guess costs exact re-solves,
-        never accuracy."""
+        """The previous active and saturated sets shifted one step earlier. A bound active at
+        the last step stays active there, and its shifted copy (one step earlier) is kept only
+        if the bound was active one step earlier too: the end-of-horizon bound moves with the
+        horizon's end (e.g. the arm offset reaching its bound at the end), a bound held over the
+        whole horizon stays held. A wrong guess costs exact re-solves, never accuracy."""
         prev = self.warm
         if prev is None:
             return None
         n = self.n_steps
-        step = prev.active % n
-        keep = step != 0
-        active = prev.active[keep] - (step[keep] != n - 1)
-        side = prev.side[keep]
+        rows, sides = prev.active, prev.side
+        step = rows % n
+        shifted = step != 0
+        at_last = step == n - 1
+        if at_last.any():
+            alone = np.isin(rows[at_last] - 1, rows, invert=True)
+            shifted[np.flatnonzero(at_last)[alone]] = False
+            active = np.concatenate((rows[shifted] - 1, rows[at_last]))
+            side = np.concatenate((sides[shifted], sides[at_last]))
+        else:
+            active, side = rows[shifted] - 1, sides[shifted]
         saturated, saturated_side = prev.saturated, prev.saturated_side
         if saturated.size:
             keep = saturated % n != 0
