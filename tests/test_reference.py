@@ -363,3 +363,85 @@ def test_random_rows_and_settings_keep_every_invariant(row, spray_width, h, spee
         ends = ref.vertices[1:][ref.segment_of_edge == i, 0]
         assert min(xs.min(), ends.min()) == seg.start and max(xs.max(), ends.max()) == seg.end
     assert (~ref.pump_on_edge).sum() == len(row.segments) - 1 + (start is not None)
+
+
+# --------------------------------------------------------------------- edge coverage options
+
+
+EDGE_CFG = ReferenceConfig(
+    spray_width=0.5,
+    height_offset=0.2,
+    end_offset=0.1,
+    boundary_pass=True,
+    boundary_offset=0.15,
+    corner_offset=0.1,
+    boundary_speed=0.15,
+    speed=0.3,
+)
+
+
+def test_boundary_pass_and_end_offset_by_hand():
+    row = one_segment_row([0.0, 1.0], [0.5, 0.5], [1.5, 1.5])
+    ref = lawnmower(row, config=EDGE_CFG)
+    loop = [
+        [0.1, 0.6], [0.1, 0.65], [0.9, 0.65], [0.9, 0.6],  # lower-left corner, bottom pass
+        [0.9, 1.4], [0.9, 1.35], [0.1, 1.35], [0.1, 1.4], [0.1, 0.6],  # top pass, back
+    ]  # fmt: skip
+    strokes = [[0.1, 0.7], [0.1, 1.3], [0.5, 1.3], [0.5, 0.7], [0.9, 0.7], [0.9, 1.3]]
+    np.testing.assert_allclose(ref.vertices, loop + strokes, atol=1e-12)
+    # the 8 loop edges (3.4 m) at 0.15 m/s, then 2.7 m of link and strokes at 0.3 m/s
+    assert ref.times[8] == pytest.approx(3.4 / 0.15)
+    assert ref.duration == pytest.approx(3.4 / 0.15 + 2.7 / 0.3)
+    speeds = np.linalg.norm(ref.velocity(0.5 * (ref.times[:-1] + ref.times[1:])), axis=1)
+    np.testing.assert_allclose(speeds, [0.15] * 8 + [0.3] * 6)
+    assert ref.pump_on_edge.all()
+
+
+def test_boundary_pass_starts_at_the_corner_the_path_arrives_at():
+    # two segments: the first ends with its third stroke going up, so the second is entered at
+    # its upper-left corner and its pass goes along the top first
+    row = Row(
+        segments=(
+            make_segment([0.0, 1.0], [0.5, 0.5], [1.5, 1.5]),
+            make_segment([2.0, 3.0], [0.5, 0.5], [1.5, 1.5], index=1),
+        )
+    )
+    ref = lawnmower(row, config=EDGE_CFG)
+    gap = int(np.flatnonzero(~ref.pump_on_edge)[0])
+    np.testing.assert_allclose(ref.vertices[gap], [0.9, 1.3])
+    np.testing.assert_allclose(
+        ref.vertices[gap + 1 : gap + 4], [[2.1, 1.4], [2.1, 1.35], [2.9, 1.35]]
+    )
+    np.testing.assert_allclose(ref.vertices[-1], [2.9, 0.7])  # its strokes go down, up, down
+
+
+def test_edge_options_keep_the_path_in_the_foliage_and_short_segments_in_the_middle():
+    row = load_row(ROWS / "paper_row.yaml")
+    ref = lawnmower(row, config=EDGE_CFG)
+    edge, points = points_on_edges(ref, np.random.default_rng(5))
+    on = ref.pump_on_edge[edge]
+    assert row.contains(points[on, 0], points[on, 1]).all()
+    tiny = one_segment_row([1.0, 1.1], [0.5, 0.5], [1.5, 1.5])  # shorter than 2 * offsets
+    assert np.allclose(lawnmower(tiny, config=EDGE_CFG).vertices[:, 0], 1.05)
+
+
+def test_given_vertex_times_replace_the_speeds():
+    ref = lawnmower(one_segment_row([0.0, 1.0], [0.5, 0.5], [1.5, 1.5]), spray_width=0.5)
+    from vinespray.reference import SprayPath
+
+    path = SprayPath(ref.vertices, ref.pump_on_edge, ref.segment_of_edge)
+    times = np.cumsum([0.0, *np.full(len(ref.vertices) - 1, 2.0)])
+    timed = LawnmowerReference(path, speed=0.3, times=times)
+    np.testing.assert_array_equal(timed.times, times)
+    np.testing.assert_allclose(timed.position(3.0), 0.5 * (ref.vertices[1] + ref.vertices[2]))
+    with pytest.raises(ConfigError, match=r"^times"):
+        LawnmowerReference(path, speed=0.3, times=times[::-1])
+
+
+def test_edge_option_validation():
+    with pytest.raises(ConfigError, match="^end_offset"):
+        ReferenceConfig(end_offset=-0.1)
+    with pytest.raises(ConfigError, match="^boundary_speed"):
+        ReferenceConfig(boundary_speed=0.0)
+    with pytest.raises(ConfigError, match="^boundary_pass"):
+        ReferenceConfig(boundary_pass=1)  # type: ignore[arg-type]

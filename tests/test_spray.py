@@ -93,8 +93,8 @@ def test_static_nozzle_deposits_flow_times_time(profile: str, pitch_yaw: tuple[f
 
 
 def test_static_centre_dose_matches_hand_formula():
-    # perpendicular uniform nozzle: dose = Q t / (pi R^2) everywhere on the disc
-    nozzle = instant(profile="uniform")
+    # perpendicular uniform 80 deg nozzle: dose = Q t / (pi R^2) everywhere on the disc
+    nozzle = instant(profile="uniform", spray_angle_deg=80.0)
     h = 0.4
     dep = deposit(
         *static(np.array([1.505, -h, 1.505]), direction(0, 0), nozzle, seconds=2.0),
@@ -152,8 +152,8 @@ def test_spray_beyond_max_throw_is_lost_as_ray_tracing_says():
 
 
 def test_grazing_nozzle_loses_the_rays_that_miss_the_plane():
-    # axis 65 deg off the plane normal: rays beyond 90 deg never reach the canopy
-    nozzle = instant(profile="uniform")
+    # 80 deg cone, axis 65 deg off the plane normal: rays beyond 90 deg never reach the canopy
+    nozzle = instant(profile="uniform", spray_angle_deg=80.0)
     n = np.array([0.5, -0.3, 1.5])
     d = direction(0.0, math.radians(65.0))
     dep = deposit(*static(n, d, nozzle), row=BLOCK, canopy_y=Y, nozzle=nozzle, grid=BIG)
@@ -518,7 +518,7 @@ def test_stroke_cv_of_abutting_uniform_passes_is_the_semicircle_cv():
 
 
 def test_spray_width_for_overlap_fraction():
-    nozzle = NozzleConfig()
+    nozzle = NozzleConfig(spray_angle_deg=80.0)
     assert spray_width_for_overlap(nozzle, overlap=0.25) == pytest.approx(
         0.75 * 2 * nozzle.spray_distance * math.tan(math.radians(40.0))
     )

@@ -23,17 +23,44 @@ from vinespray.robot.config import RobotConfig
 from vinespray.schema import from_mapping, to_mapping
 from vinespray.sim.config import SimConfig
 from vinespray.spray.deposition import DepositionConfig
-from vinespray.spray.nozzle import NozzleConfig
+from vinespray.spray.nozzle import NozzleConfig, footprint_radius, reference_for_nozzle
+
+#: The run's default MPC: the paper's bounds, horizon and step, but weighted for coverage rather
+#: than smoothness. Ten times the paper's tracking weight and a quarter of its arm acceleration
+#: weights keep the spray frame within about 1 cm RMS of the reference (the paper's weights cut
+#: the pattern's corners by about 4 cm RMS); the base weight stays, so the base still speeds up
+#: in gaps and slows down in tall foliage. ``MPCConfig()`` keeps the paper's values.
+COVERAGE_MPC = MPCConfig(w_track=8000.0, w_accel=(80.0, 2.0, 2.0), w_arm_offset=1.0)
+
+
+def default_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
+    """The run's default reference: the edge-covering pattern derived from the nozzle's
+    footprint (:func:`vinespray.spray.reference_for_nozzle`)."""
+    return reference_for_nozzle(nozzle or NozzleConfig())
+
+
+def paper_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
+    """The paper's plain lawnmower (no boundary pass, strokes at the segment ends), its stroke
+    spacing derived from the nozzle's footprint and its height offset a quarter of the footprint
+    radius."""
+    noz = nozzle or NozzleConfig()
+    width = reference_for_nozzle(noz).spray_width
+    return ReferenceConfig(spray_width=width, height_offset=round(0.25 * footprint_radius(noz), 4))
 
 
 @dataclass(frozen=True)
 class RunConfig:
     """Settings of one run: robot, reference, MPC, task-space control, controller, simulation,
-    nozzle and deposition."""
+    nozzle and deposition.
+
+    The defaults are chosen for coverage: the edge-covering reference of the default nozzle
+    (:func:`default_reference`) and the tighter-tracking :data:`COVERAGE_MPC`. :func:`paper_config`
+    is the paper's set-up.
+    """
 
     robot: RobotConfig = field(default_factory=RobotConfig)
-    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
-    mpc: MPCConfig = field(default_factory=MPCConfig)
+    reference: ReferenceConfig = field(default_factory=default_reference)
+    mpc: MPCConfig = field(default_factory=lambda: COVERAGE_MPC)
     #: the paper's gains, but K_P,y = 5 /s: at 100 Hz the y loop can be stiffer than the paper's
     #: 0.9 /s (tuned for 10 Hz), which holds the spray frame on the canopy plane 4x closer
     tsc: TaskSpaceConfig = field(default_factory=lambda: TaskSpaceConfig(k_y=5.0))
@@ -57,9 +84,12 @@ class RunConfig:
 
 
 def paper_config() -> RunConfig:
-    """The paper's set-up: its MPC weights and gains, MPC and task-space control both at 10 Hz
-    with one Jacobian per MPC step, no position feedback between MPC steps."""
+    """The paper's set-up: its plain lawnmower (:func:`paper_reference`), its MPC weights and
+    gains (``MPCConfig()``, ``TaskSpaceConfig()``), MPC and task-space control both at 10 Hz with
+    one Jacobian per MPC step, no position feedback between MPC steps."""
     return RunConfig(
+        reference=paper_reference(),
+        mpc=MPCConfig(),
         tsc=TaskSpaceConfig(),
         controller=ControllerConfig(control_rate=10.0, plan_feedback=0.0),
     )

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
+from typing import Any
 
 from vinespray.errors import ConfigError
 from vinespray.reference.config import ReferenceConfig
@@ -49,7 +50,7 @@ def lawnmower(
     then begins with a straight lead-in from there to the first vertex, pump off.
     """
     cfg = config if config is not None else ReferenceConfig()
-    overrides = {
+    overrides: dict[str, Any] = {
         name: value
         for name, value in (
             ("spray_width", spray_width),

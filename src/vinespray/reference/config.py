@@ -1,4 +1,4 @@
-"""Settings of the lawnmower spray reference (paper section 2.1)."""
+"""Settings of the lawnmower spray reference (paper section 2.1, with optional edge coverage)."""
 
 from __future__ import annotations
 
@@ -12,18 +12,59 @@ from vinespray.schema import require
 class ReferenceConfig:
     """How the reference for the spray frame covers the foliage band.
 
-    The nozzle's spray pattern sets ``spray_width`` and ``height_offset`` (paper Figure 4).
+    The nozzle's spray pattern sets ``spray_width`` and ``height_offset`` (paper Figure 4). The
+    defaults are the plain lawnmower of the paper; :func:`vinespray.spray.reference_for_nozzle`
+    derives the stroke spacing and every offset from a nozzle's footprint, with the boundary pass
+    on (the run configuration's default).
+
+    Edge coverage (off by default): with ``boundary_pass`` each segment is first sprayed once
+    around, ``boundary_offset`` inside its upper and lower boundaries and ``corner_offset``
+    inside its ends and its four corners, at ``boundary_speed``; the strokes follow. That pass
+    puts the liquid the edge cells need just inside the edge, so the strokes can turn farther
+    inside (``height_offset``, ``end_offset``) and less spray lands beyond the foliage.
     """
 
     spray_width: float = 0.25  # [m] largest distance between neighbouring vertical strokes
     height_offset: float = 0.10  # [m] strokes turn this far inside the foliage boundaries
-    speed: float = 0.3  # [m/s] constant speed of the spray frame along the whole path
+    speed: float = 0.3  # [m/s] speed of the spray frame along the path (the strokes, the gaps)
+    end_offset: float = 0.0  # [m] the first and last strokes this far inside the segment's ends
+    boundary_pass: bool = False  # spray once around each segment before its strokes
+    boundary_offset: float = 0.2  # [m] that pass this far inside the upper and lower boundaries
+    corner_offset: float = 0.15  # [m] ... and this far inside the segment's ends and corners
+    boundary_speed: float | None = None  # [m/s] speed along that pass (None: ``speed``)
 
     def __post_init__(self) -> None:
-        for name, zero_ok in (("spray_width", False), ("height_offset", True), ("speed", False)):
+        for name, zero_ok in (
+            ("spray_width", False),
+            ("height_offset", True),
+            ("speed", False),
+            ("end_offset", True),
+            ("boundary_offset", True),
+            ("corner_offset", True),
+        ):
             value = getattr(self, name)
             is_number = isinstance(value, int | float) and not isinstance(value, bool)
             require(is_number, name, value, "expected a number")
             in_range = math.isfinite(value) and (value >= 0.0 if zero_ok else value > 0.0)
             what = "must be finite and >= 0" if zero_ok else "must be finite and positive"
             require(in_range, name, value, what)
+        require(
+            isinstance(self.boundary_pass, bool),
+            "boundary_pass",
+            self.boundary_pass,
+            "expected true or false",
+        )
+        v = self.boundary_speed
+        if v is not None:
+            is_number = isinstance(v, int | float) and not isinstance(v, bool)
+            require(
+                is_number and math.isfinite(v) and v > 0.0,
+                "boundary_speed",
+                v,
+                "must be finite and positive (or None for the path speed)",
+            )
+
+    @property
+    def boundary_speed_or_speed(self) -> float:
+        """[m/s] the speed along the boundary pass."""
+        return self.speed if self.boundary_speed is None else float(self.boundary_speed)

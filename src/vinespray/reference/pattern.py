@@ -20,6 +20,15 @@ first stroke goes the other way than the previous segment's last). Between segme
 crosses the gap in a straight line, pump off. An optional start point is joined to the first
 vertex by a straight lead-in, pump off. Vertices closer than :data:`MERGE_DISTANCE` are merged,
 so no edge has (near) zero length.
+
+Edge coverage (``ReferenceConfig.boundary_pass``, ``end_offset``): the first and last strokes
+sit ``end_offset`` inside the segment's ends. With the boundary pass, each segment is first
+sprayed once around, starting and ending at the corner the path arrives at (lower-left when the
+segment's first stroke goes up, upper-left when it goes down): along the ``boundary_offset``
+band from ``start + corner_offset`` to ``end - corner_offset``, with a vertex in each of the four
+corners ``corner_offset`` inside both the end and the boundary (clamped to mid-band where the
+foliage is thinner, and to the segment's middle where it is shorter than twice the offset). Its
+edges carry ``speed_scale = boundary_speed / speed``.
 """
 
 from __future__ import annotations
@@ -81,26 +90,62 @@ def offset_band(segment: Segment, height_offset: float) -> OffsetBand:
     )
 
 
-def stroke_positions(segment: Segment, spray_width: float) -> FloatArray:
-    """[m] ``(n,)`` evenly spaced stroke positions from the segment's start to its end, the
-    fewest (``n >= 2``) whose spacing is at most ``spray_width`` [m].
+def _inset(segment: Segment, offset: float) -> tuple[float, float]:
+    """[m] ``start + offset`` and ``end - offset``, both the segment's middle if they cross."""
+    a, b = segment.start + offset, segment.end - offset
+    if a > b:
+        a = b = 0.5 * (segment.start + segment.end)
+    return a, b
+
+
+def stroke_positions(
+    segment: Segment, spray_width: float, *, end_offset: float = 0.0
+) -> FloatArray:
+    """[m] ``(n,)`` evenly spaced stroke positions from ``end_offset`` [m] inside the segment's
+    start to as far inside its end, the fewest (``n >= 2``) whose spacing is at most
+    ``spray_width`` [m]. A segment shorter than ``2 * end_offset`` gets its strokes in its middle.
 
     A length that is a whole number of spray widths up to rounding (relative 1e-9) gets exactly
     that many intervals, so the spacing may exceed ``spray_width`` by that much.
     """
-    intervals = max(1, math.ceil(segment.length / spray_width - STROKE_ROUNDING))
-    return np.linspace(segment.start, segment.end, intervals + 1)
+    a, b = _inset(segment, end_offset)
+    intervals = max(1, math.ceil((b - a) / spray_width - STROKE_ROUNDING))
+    return np.linspace(a, b, intervals + 1)
+
+
+def boundary_loop(segment: Segment, config: ReferenceConfig, *, from_top: bool) -> FloatArray:
+    """Vertices ``(K, 2)`` [m] of the pass around one segment (see the module docstring),
+    closed: it starts and ends in the upper-left corner if ``from_top``, else the lower-left."""
+    x0, x1 = _inset(segment, config.corner_offset)
+    band = offset_band(segment, config.boundary_offset)
+    corner = offset_band(segment, config.corner_offset)
+    inner = band.x[(band.x > x0 + MERGE_DISTANCE) & (band.x < x1 - MERGE_DISTANCE)]
+    xs = np.concatenate(([x0], inner, [x1]))
+    bottom = np.column_stack([xs, band.lower_at(xs)])
+    top = np.column_stack([xs, band.upper_at(xs)])
+    ends = np.array([x0, x1])
+    low_corners = np.column_stack([ends, corner.lower_at(ends)])  # lower-left, lower-right
+    high_corners = np.column_stack([ends, corner.upper_at(ends)])  # upper-left, upper-right
+    first, second = (top, bottom) if from_top else (bottom, top)
+    near, far = (high_corners, low_corners) if from_top else (low_corners, high_corners)
+    return np.concatenate(
+        [near[:1], first, near[1:], far[1:], second[::-1], far[:1], near[:1]], axis=0
+    )
 
 
 def segment_vertices(
     segment: Segment, config: ReferenceConfig, *, first_up: bool
-) -> tuple[FloatArray, bool]:
-    """Vertices ``(K, 2)`` [m] of the pattern over one segment, and whether its last stroke
-    went up. ``first_up``: the first stroke goes from the offset lower to the upper boundary."""
+) -> tuple[FloatArray, NDArray[np.bool_], bool]:
+    """Vertices ``(K, 2)`` [m] of the pattern over one segment, which of its ``K - 1`` edges
+    belong to the boundary pass, and whether its last stroke went up. ``first_up``: the first
+    stroke goes from the offset lower to the upper boundary."""
     band = offset_band(segment, config.height_offset)
-    xs = stroke_positions(segment, config.spray_width)
+    xs = stroke_positions(segment, config.spray_width, end_offset=config.end_offset)
     z_low, z_high = band.lower_at(xs), band.upper_at(xs)
     pieces: list[FloatArray] = []
+    if config.boundary_pass:
+        pieces.append(boundary_loop(segment, config, from_top=not first_up))
+    n_loop = len(pieces[0]) if pieces else 0
     up = first_up
     for k, x in enumerate(xs):
         z_from, z_to = (z_low[k], z_high[k]) if up else (z_high[k], z_low[k])
@@ -111,7 +156,9 @@ def segment_vertices(
             boundary = band.upper if up else band.lower
             pieces.append(np.column_stack([band.x[inside], boundary[inside]]))
         up = not up
-    return np.concatenate(pieces), not up
+    vertices = np.concatenate(pieces)
+    on_loop = np.arange(len(vertices) - 1) < n_loop - 1
+    return vertices, on_loop, not up
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,20 +167,21 @@ class SprayPath:
 
     ``vertices`` ``(M, 2)`` [m] ``[p_Sx, p_Sz]``, ``M >= 2``; ``pump_on_edge`` ``(M-1,)`` bool;
     ``segment_of_edge`` ``(M-1,)`` int, the row segment an edge sprays, :data:`GAP` (-1) for
-    gap crossings and the lead-in.
+    gap crossings and the lead-in; ``speed_scale`` ``(M-1,)`` [-] each edge's speed relative to
+    the reference speed (None: 1 everywhere).
     """
 
     vertices: FloatArray
     pump_on_edge: NDArray[np.bool_]
     segment_of_edge: NDArray[np.intp]
+    speed_scale: FloatArray | None = None
 
 
-def _merge_close(
-    vertices: FloatArray, segment_of_edge: NDArray[np.intp]
-) -> tuple[FloatArray, NDArray[np.intp]]:
-    """Drop each vertex closer than :data:`MERGE_DISTANCE` to the last kept one, with the edge
-    that led to it. The last vertex stays if it would otherwise be the only one left (a segment
-    shorter than the merge distance: its strokes still differ in ``x``)."""
+def _kept_edges(vertices: FloatArray) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Indices of the vertices and of the edges that lead to them, dropping each vertex closer
+    than :data:`MERGE_DISTANCE` to the last kept one. The last vertex stays if it would
+    otherwise be the only one left (a segment shorter than the merge distance: its strokes
+    still differ in ``x``)."""
     keep_v = [0]
     keep_e: list[int] = []
     for j in range(1, len(vertices)):
@@ -143,7 +191,7 @@ def _merge_close(
     if len(keep_v) == 1:
         keep_v.append(len(vertices) - 1)
         keep_e.append(len(vertices) - 2)
-    return vertices[keep_v], segment_of_edge[np.array(keep_e, dtype=np.intp)]
+    return np.array(keep_v, dtype=np.intp), np.array(keep_e, dtype=np.intp)
 
 
 def lawnmower_path(
@@ -153,19 +201,32 @@ def lawnmower_path(
     ``(x, z)`` [m]."""
     pieces: list[FloatArray] = []
     seg_of_edge: list[NDArray[np.intp]] = []
+    loop_edge: list[NDArray[np.bool_]] = []
     if start is not None:
         pieces.append(np.array([start], dtype=float))
     up = True
     for i, segment in enumerate(row.segments):
-        verts, last_up = segment_vertices(segment, config, first_up=up)
+        verts, on_loop, last_up = segment_vertices(segment, config, first_up=up)
         if pieces:  # the gap crossing or the lead-in that leads here
             seg_of_edge.append(np.array([GAP], dtype=np.intp))
+            loop_edge.append(np.zeros(1, dtype=bool))
         pieces.append(verts)
         seg_of_edge.append(np.full(len(verts) - 1, i, dtype=np.intp))
+        loop_edge.append(on_loop)
         up = not last_up
-    vertices, segment_of_edge = _merge_close(np.concatenate(pieces), np.concatenate(seg_of_edge))
-    for arr in (vertices, segment_of_edge):
-        arr.setflags(write=False)
+    all_vertices = np.concatenate(pieces)
+    keep_v, keep_e = _kept_edges(all_vertices)
+    vertices = all_vertices[keep_v]
+    segment_of_edge = np.concatenate(seg_of_edge)[keep_e]
+    scale = np.where(
+        np.concatenate(loop_edge)[keep_e], config.boundary_speed_or_speed / config.speed, 1.0
+    )
     pump_on_edge = segment_of_edge != GAP
-    pump_on_edge.setflags(write=False)
-    return SprayPath(vertices=vertices, pump_on_edge=pump_on_edge, segment_of_edge=segment_of_edge)
+    for arr in (vertices, segment_of_edge, pump_on_edge, scale):
+        arr.setflags(write=False)
+    return SprayPath(
+        vertices=vertices,
+        pump_on_edge=pump_on_edge,
+        segment_of_edge=segment_of_edge,
+        speed_scale=scale,
+    )

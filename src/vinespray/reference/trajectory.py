@@ -1,8 +1,11 @@
-"""Constant-speed time parametrisation of a spray path, evaluated fast (MPC reference).
+"""Time parametrisation of a spray path, evaluated fast (MPC reference).
 
-The spray frame moves along the path's edges at one constant speed; the time at each vertex is
-the path length up to it divided by the speed. Every query is a vectorised ``np.interp`` or
-``np.searchsorted`` on arrays computed once, so it costs microseconds per call.
+The spray frame moves along each edge at a constant speed: the reference speed times the edge's
+``speed_scale`` (1 on the paper's plain lawnmower, so one speed along the whole path), and the
+time at each vertex is the sum of the edge times before it. Vertex times may also be given
+outright (a baseline that times the same path for a base at constant speed). Every query is a
+vectorised ``np.interp`` or ``np.searchsorted`` on arrays computed once, so it costs
+microseconds per call.
 
 Outside ``[0, duration]`` the reference holds still: before 0 at the first vertex, after the
 duration at the last one, with zero velocity and the pump off.
@@ -29,14 +32,22 @@ class LawnmowerReference:
     - ``times`` ``(M,)`` [s] time at each vertex, ``times[0] = 0``, strictly increasing
     - ``pump_on_edge`` ``(M-1,)`` bool, pump state along each edge
     - ``segment_of_edge`` ``(M-1,)`` int, row segment of each edge, -1 for gaps and lead-in
-    - ``speed`` [m/s], ``duration`` [s], ``length`` [m]
+    - ``speed`` [m/s] the reference speed (the dose is designed for it), ``duration`` [s],
+      ``length`` [m]
     - ``config``: the settings that made it (None when built from a bare path)
 
     Edge ``i`` covers the times ``[times[i], times[i+1])``; at ``t = duration`` the last edge.
+    ``times`` ``(M,)`` [s], when given, replaces the timing from the speeds: it must start at 0
+    and increase strictly.
     """
 
     def __init__(
-        self, path: SprayPath, *, speed: float, config: ReferenceConfig | None = None
+        self,
+        path: SprayPath,
+        *,
+        speed: float,
+        config: ReferenceConfig | None = None,
+        times: ArrayLike | None = None,
     ) -> None:
         require(bool(np.isfinite(speed)) and speed > 0.0, "speed", speed, "must be positive")
         vertices = np.array(path.vertices, dtype=float)
@@ -58,7 +69,29 @@ class LawnmowerReference:
         for name in ("pump_on_edge", "segment_of_edge"):
             shape = np.shape(getattr(path, name))
             require(shape == edge_length.shape, f"{name}.shape", shape, "expected (M-1,)")
-        times = np.concatenate([[0.0], np.cumsum(edge_length)]) / speed
+        if times is None:
+            scale = (
+                np.ones(edge_length.shape)
+                if path.speed_scale is None
+                else np.asarray(path.speed_scale, dtype=float)
+            )
+            require(
+                scale.shape == edge_length.shape and bool(np.all(scale > 0.0)),
+                "speed_scale",
+                scale.shape,
+                "expected (M-1,) positive factors",
+            )
+            times = np.concatenate([[0.0], np.cumsum(edge_length / (speed * scale))])
+        else:
+            times = np.array(times, dtype=float)
+            require(
+                times.shape == vertices.shape[:1]
+                and times[0] == 0.0
+                and bool(np.all(np.diff(times) > 0.0)),
+                "times",
+                times.shape,
+                "expected (M,) times starting at 0 and increasing strictly",
+            )
         self.speed = float(speed)
         self.config = config
         self.vertices = vertices
@@ -67,7 +100,7 @@ class LawnmowerReference:
         self.segment_of_edge = np.array(path.segment_of_edge, dtype=np.intp)
         self.length = float(np.sum(edge_length))
         self.duration = float(times[-1])
-        # per edge [m/s]; the same speed on every edge, the direction of the edge
+        # per edge [m/s], along the edge
         self._edge_velocity = edges / np.diff(times)[:, None]
         self._x = np.ascontiguousarray(vertices[:, 0])
         self._z = np.ascontiguousarray(vertices[:, 1])

@@ -21,6 +21,7 @@ from vinespray.spray.nozzle import (
     NozzleConfig,
     footprint_radius,
     pass_profile,
+    reference_for_nozzle,
     spray_width_for_overlap,
     stroke_cv,
 )
@@ -39,6 +40,7 @@ __all__ = [
     "nominal_dose",
     "nozzle_flow",
     "pass_profile",
+    "reference_for_nozzle",
     "spray_metrics",
     "spray_width_for_overlap",
     "stroke_cv",

@@ -19,9 +19,14 @@ canopy plane with the ``1/r^2`` and obliquity factors. Profiles:
 
 Defaults and where they come from
 ---------------------------------
-- ``spray_angle_deg = 80``: vineyard and orchard sprayers mostly carry hollow-cone disc-core or
+- ``spray_angle_deg = 60``: vineyard and orchard sprayers mostly carry hollow-cone disc-core or
   ceramic-core nozzles rated at 80 deg (e.g. the Albuz ATR 80 series, whose name is its rated
-  angle at the catalogue pressures of about 5-10 bar).
+  angle at the catalogue pressures of about 5-10 bar); disc-core nozzles are also made with
+  narrower cones (the angle depends on the disc and core). An arm that brings the nozzle to
+  0.35 m of the foliage gains from the narrower cone: a 60 deg cone wets a disc of 0.40 m
+  diameter there (an 80 deg cone 0.59 m), so less spray passes the foliage's edges. Measured
+  with the bundled rows (``vinespray compare``): at 99 % coverage an 80 deg cone wastes about
+  14-16 %, a 60 deg cone 10-12 %, at about 1.35x the path length.
 - ``flow_l_per_min = 0.6``: the small ATR sizes deliver roughly 0.4-1.0 L/min at 5-10 bar
   (the larger sizes more: sprayers101.com's nozzle-table article reads 1.83 L/min for a red ATR
   at 9 bar); 0.6 L/min sits in the small-size range a battery pump on a robot can feed.
@@ -30,8 +35,8 @@ Defaults and where they come from
   2014, on 60 hollow-cone nozzle models at 5 bar); the ring's radius and width are assumed shape
   parameters, not measured values.
 - ``spray_distance = 0.35 m``: the spray frame of the paper's robot lies 0.35 m from the nozzle
-  along the spray direction (``vinespray.robot.SprayerConfig``); an 80 deg cone then wets a disc
-  of 0.59 m diameter on the canopy. A run configuration requires both to agree.
+  along the spray direction (``vinespray.robot.SprayerConfig``); the 60 deg cone then wets a disc
+  of 0.40 m diameter on the canopy. A run configuration requires both to agree.
 - Pump timing (``pump_on_delay_s = 0.15``, ``pump_off_delay_s = 0.10``,
   ``flow_time_constant_s = 0.05``): assumed values for a small on/off pump and hose (the paper
   switches the pump from a microcontroller and gives no timing); set them from a measurement.
@@ -49,6 +54,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vinespray.reference.config import ReferenceConfig
 from vinespray.schema import require
 
 FloatArray = NDArray[np.float64]
@@ -64,7 +70,7 @@ class NozzleConfig:
     """One spray nozzle and its pump (defaults and their sources: see the module docstring)."""
 
     flow_l_per_min: float = 0.6  # [L/min] flow with the pump fully on, at the rated pressure
-    spray_angle_deg: float = 80.0  # [deg] full cone angle
+    spray_angle_deg: float = 60.0  # [deg] full cone angle
     spray_distance: float = 0.35  # [m] nozzle to spray frame along the spray direction
     profile: Profile = "hollow_cone"  # deposition profile across the cone
     gaussian_sigma: float = 0.5  # [-] "gaussian": sigma relative to the footprint radius
@@ -264,3 +270,49 @@ def spray_width_for_overlap(
         best = float(omega * width / 2.0)
     require(best > 0.0, "max_cv", max_cv, "no stroke spacing reaches this uniformity")
     return best
+
+
+#: Offsets of the edge-covering reference as shares of the footprint radius ``R`` (see
+#: :func:`reference_for_nozzle`), chosen by sweeping them on the bundled rows with the closed loop
+#: (kinematic plant) for coverage >= 99 % at the least waste: the boundary pass 0.75 R inside the
+#: upper and lower boundaries and 0.6 R inside the segment ends and corners, the strokes turning
+#: 0.85 R inside the boundaries and starting 0.3 R inside the ends.
+EDGE_OFFSETS_PER_RADIUS = {
+    "boundary_offset": 0.75,
+    "corner_offset": 0.6,
+    "height_offset": 0.85,
+    "end_offset": 0.3,
+}
+BOUNDARY_SPEED_SHARE = 2.0 / 3.0
+"""The boundary pass runs at this share of the path speed: 1.5x the dose along the edges."""
+
+
+def reference_for_nozzle(
+    nozzle: NozzleConfig, *, speed: float = 0.3, offset_scale: float = 1.0
+) -> ReferenceConfig:
+    """The edge-covering reference for ``nozzle``: strokes ``spray_width_for_overlap(nozzle)``
+    apart (rounded down to the millimetre), a boundary pass, and every offset the share
+    :data:`EDGE_OFFSETS_PER_RADIUS` of the footprint radius times ``offset_scale`` [-].
+
+    ``speed`` [m/s] is the path speed; the boundary pass runs at
+    :data:`BOUNDARY_SPEED_SHARE` of it.
+    """
+    require(
+        math.isfinite(offset_scale) and offset_scale >= 0.0,
+        "offset_scale",
+        offset_scale,
+        "must be a finite number >= 0",
+    )
+    radius = footprint_radius(nozzle)
+    offsets = {
+        name: round(share * radius * offset_scale, 4)
+        for name, share in EDGE_OFFSETS_PER_RADIUS.items()
+    }
+    width = math.floor(spray_width_for_overlap(nozzle) * 1000.0) / 1000.0
+    return ReferenceConfig(
+        spray_width=width,
+        speed=speed,
+        boundary_pass=True,
+        boundary_speed=round(BOUNDARY_SPEED_SHARE * speed, 6),
+        **offsets,
+    )
