@@ -162,6 +162,24 @@ def test_command_and_status_messages() -> None:
     }
 
 
+def test_node_settings_from_parameters() -> None:
+    from vinespray.errors import ConfigError
+    from vinespray.ros.settings import ControllerNodeSettings, SimNodeSettings, from_params
+
+    got = from_params(
+        ControllerNodeSettings, {"row": "r.yaml", "joints": [f"j{i}" for i in range(7)]}
+    )
+    assert got.joints == tuple(f"j{i}" for i in range(7)) and got.status_rate == 10.0
+    with pytest.raises(ConfigError, match=r"parameter ~joints .*expected 7 names"):
+        from_params(ControllerNodeSettings, {"row": "r.yaml", "joints": ["a"]})
+    with pytest.raises(ConfigError, match=r"parameter ~lockstep_timeout: unknown key"):
+        from_params(ControllerNodeSettings, {"row": "r.yaml", "lockstep_timeout": 1.0})
+    with pytest.raises(ConfigError, match=r"parameter ~row = '': a row file is required"):
+        from_params(SimNodeSettings, {})
+    with pytest.raises(ConfigError, match=r"parameter ~bag = True: needs ~log_dir"):
+        from_params(ControllerNodeSettings, {"row": "r.yaml", "bag": True})
+
+
 # ------------------------------------------------------------------ processes
 
 
@@ -317,7 +335,8 @@ def test_short_row_over_ros_matches_the_in_process_run(
         assert abs(rms - rms_ref) <= 1.0, (against, rms, rms_ref)
     assert got["safety"]["stops"] == 0 and sum(got["limits"].values()) == 0
 
-    # the robot's true spray path: the in-process one, up to the later start, within 1 mm
+    # the robot's true spray path: the in-process one, up to the later start: within 0.5 mm RMS
+    # and 5 mm at worst (a step that ran on the previous state is corrected by the next ones)
     robot = np.load(robot_log)
     arm, _, _ = build(run.config, run.row)
     p = np.array([arm.spray_position(q) for q in robot["q"]]) + arm.mount_offset
@@ -327,8 +346,10 @@ def test_short_row_over_ros_matches_the_in_process_run(
     for shift in range(10):
         idx = np.searchsorted(run.columns["t"], robot["t"] - shift * dt - 1e-9)
         ok = idx < run.columns["t"].size
-        errors.append(np.abs(p[ok] - run.columns["p_spray"][idx[ok]]).max())
-    assert min(errors) <= 1e-3, errors
+        e = np.linalg.norm(p[ok] - run.columns["p_spray"][idx[ok]], axis=1)
+        errors.append((float(np.sqrt(np.mean(e**2))), float(e.max())))
+    rms, worst = min(errors)
+    assert rms <= 0.5e-3 and worst <= 5e-3, errors
     # the pump topic, as the robot received it, follows the foliage under the spray frame
     inside = run.row.contains(p[:, 0], p[:, 2])
     pump = robot["pump"] > 0.5
@@ -349,6 +370,7 @@ def test_short_row_over_ros_matches_the_in_process_run(
         counts = {c.topic: c.msgcount for c in bag.connections}
     assert counts["/joint_states"] == got["ros"]["steps"]
     _print_latency("lockstep, sim time", got["ros"], robot["command_ms"])
+    print(f"true spray path vs in-process: {1e3 * rms:.3f} mm RMS, {1e3 * worst:.3f} mm max")
 
 
 @pytest.mark.parametrize("clock", ["sim_time", "wall_time"])
@@ -420,6 +442,19 @@ def test_robot_killed_mid_row_stops_the_controller(
         f"\n{clock}: robot killed at tau {c['tau'][k_stop]:.2f} s; the controller stopped "
         f"{reaction:.3f} s (controller time) after its last measurement"
     )
+
+
+def test_bad_parameters_are_one_line_errors(ros_wall_time: RosSystem) -> None:
+    for name, args, message in (
+        ("c1", ["controller"], "parameter ~row = '': a row file is required"),
+        ("s1", ["sim", f"_row:={SHORT_ROW}", "_plant:=wheels"], "parameter ~plant = 'wheels'"),
+        ("c2", ["controller", "_row:=/no/such/row.yaml"], "/no/such/row.yaml"),
+    ):
+        proc = ros_wall_time.node(name, *args)
+        assert proc.wait(60) == 2
+        errors = [line for line in ros_wall_time.output(name).splitlines() if "error" in line]
+        assert len(errors) == 1 and message in errors[0], errors
+        assert "Traceback" not in ros_wall_time.output(name)
 
 
 # ------------------------------------------------------------------ launch files

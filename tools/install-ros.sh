@@ -1,6 +1,7 @@
 #!/bin/sh
 # Install Debian 12's ROS 1 (Noetic generation) Python packages that vinespray's ROS adapter
-# and its tests use: rospy, rosmaster, roslaunch, rosbag and the standard message packages.
+# and its tests use: rospy, rosmaster, roslaunch, rosbag, the command-line tools (rostopic,
+# rosnode, rosparam, rosservice) and the standard message packages.
 # Idempotent and non-interactive; does nothing when everything is installed already, and only
 # explains what is missing when not run as root or when apt-get is not available.
 set -eu
@@ -12,6 +13,8 @@ python3-roslaunch
 python3-rosbag
 python3-rostopic
 python3-rosnode
+python3-rosparam
+python3-rosservice
 rosout
 python3-rosgraph-msgs
 python3-std-msgs

@@ -47,9 +47,8 @@ from vinespray.ros.conversions import (
 )
 from vinespray.ros.feedback import FeedbackAssembler
 from vinespray.ros.runlog import RunLog
-from vinespray.ros.settings import ControllerNodeSettings
+from vinespray.ros.settings import ControllerNodeSettings, from_params
 from vinespray.row.io import load_row
-from vinespray.schema import from_mapping
 from vinespray.sim.loop import build
 
 log = logging.getLogger(__name__)
@@ -289,7 +288,7 @@ class ControllerNode:
 
 def read_settings() -> ControllerNodeSettings:
     """The node's settings from its private parameters."""
-    return from_mapping(ControllerNodeSettings, rospy.get_param("~", {}), path="~")
+    return from_params(ControllerNodeSettings, rospy.get_param("~", {}))
 
 
 def main(argv: list[str]) -> int:

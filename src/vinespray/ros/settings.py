@@ -8,11 +8,24 @@ names it (``~lockstep_timeout = 'x': expected a number``).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal, TypeVar
 
+from vinespray.errors import ConfigError
 from vinespray.ros.names import BASE_FRAME, JOINT_NAMES, ODOM_FRAME
-from vinespray.schema import require
+from vinespray.schema import from_mapping, require
+
+T = TypeVar("T")
+
+
+def from_params(cls: type[T], params: Mapping[str, Any]) -> T:
+    """Settings ``cls`` from a node's private parameters; errors name the parameter
+    (``parameter ~plant = 'wheels': expected one of ...``)."""
+    try:
+        return from_mapping(cls, params)
+    except ConfigError as exc:
+        raise ConfigError(f"parameter ~{exc}") from None
 
 
 def _require_rate(name: str, value: float, *, allow_zero: bool) -> None:
@@ -29,7 +42,7 @@ def _require_joints(joints: tuple[str, ...]) -> None:
 class ControllerNodeSettings:
     """Private parameters of ``vinespray-ros controller``."""
 
-    row: str  # row file (.yaml or .csv)
+    row: str = ""  # row file (.yaml or .csv), required
     config: str = ""  # run configuration (YAML); empty: the preset's defaults
     preset: Literal["default", "paper"] = "default"  # settings to start from without ~config
     joints: tuple[str, ...] = JOINT_NAMES  # arm joints, in the velocity command's order
@@ -56,7 +69,7 @@ class ControllerNodeSettings:
 class SimNodeSettings:
     """Private parameters of ``vinespray-ros sim`` (the simulated robot)."""
 
-    row: str  # row file: the robot starts before its first segment, as in `vinespray run`
+    row: str = ""  # row file (required): the robot starts before it, as in `vinespray run`
     config: str = ""  # run configuration (YAML); empty: the preset's defaults
     preset: Literal["default", "paper"] = "default"
     plant: Literal["", "kinematic", "physics"] = ""  # empty: the configuration's sim.plant

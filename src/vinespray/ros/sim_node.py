@@ -37,9 +37,8 @@ from vinespray.ros.conversions import (
     odometry_msg,
     stamp_to_sec,
 )
-from vinespray.ros.settings import SimNodeSettings
+from vinespray.ros.settings import SimNodeSettings, from_params
 from vinespray.row.io import load_row
-from vinespray.schema import from_mapping
 from vinespray.sim.loop import build
 from vinespray.sim.recorder import Recorder
 
@@ -250,7 +249,7 @@ class SimNode:
 
 def read_settings() -> SimNodeSettings:
     """The node's settings from its private parameters."""
-    return from_mapping(SimNodeSettings, rospy.get_param("~", {}), path="~")
+    return from_params(SimNodeSettings, rospy.get_param("~", {}))
 
 
 def main(argv: list[str]) -> int:
