@@ -47,7 +47,7 @@ IntArray = NDArray[np.intp]
 
 _DEPENDENT = 1e-11  # a row whose Schur complement is below this fraction of D_pp is dependent
 _POLISHES = 5  # exact re-solves of the final active set before giving up
-_SINGLE_DROPS = 3  # passes of a guess that drop one row before all out-of-range rows go
+_SINGLE_DROPS = 2  # passes of a guess that drop one row before all out-of-range rows go
 _EMPTY_I = np.zeros(0, dtype=np.intp)
 _EMPTY_F = np.zeros(0)
 _EMPTY_I.flags.writeable = False
@@ -215,6 +215,7 @@ class DualActiveSet:
         self.tol = tol
         self.max_iter = max_iter
         self._act = _ActiveRows(self.d, self.rho)
+        self._arange = np.arange(self.d.shape[0])
 
     def violation(self, v: FloatArray) -> FloatArray:
         """(m,) how far each row is outside its bounds (<= 0 inside)."""
@@ -239,34 +240,36 @@ class DualActiveSet:
         dependent rows (``D[A, A]`` not positive definite)."""
         d, rho = self.d, self.rho
         base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
+        target = np.where(side > 0, self.lo[act], self.hi[act])
+        rho_a = rho[act]
         passes = 0
         while act.size:
             rows = d[act]
-            target = np.where(side > 0, self.lo[act], self.hi[act])
-            chol, mu, info = lapack.dposv(rows[:, act], target - base[act])
+            chol, mu, info = lapack.dposv(np.take(rows, act, axis=1), target - base[act])
             if info != 0:
                 return None
             q = side * mu
-            rho_a = rho[act]
-            bad = np.maximum(-q, q - rho_a)
-            j = int(bad.argmax())
-            if bad[j] <= 0.0:
+            if q.min() >= 0.0 and not (q > rho_a).any():
                 return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows)
             # The row furthest out of range leaves (saturated if above rho, else inactive); after
             # a few such passes, all rows out of range leave at once (bounds the work).
+            bad = np.maximum(-q, q - rho_a)
             passes += 1
-            out = np.zeros(act.size, dtype=bool)
             if passes <= _SINGLE_DROPS:
-                out[j] = True
+                j = int(bad.argmax())
+                if q[j] > rho_a[j]:
+                    sat = np.append(sat, act[j])
+                    sat_side = np.append(sat_side, side[j])
+                    base = base + (side[j] * rho_a[j]) * rows[j]
+                keep = self._arange[: act.size] != j
             else:
-                out |= bad > 0.0
-            high = out & (q > rho_a)
-            if high.any():
-                sat = np.concatenate((sat, act[high]))
-                sat_side = np.concatenate((sat_side, side[high]))
-                base = base + (side[high] * rho_a[high]) @ rows[high]
-            keep = ~out
-            act, side = act[keep], side[keep]
+                high = q > rho_a
+                if high.any():
+                    sat = np.concatenate((sat, act[high]))
+                    sat_side = np.concatenate((sat_side, side[high]))
+                    base = base + (side[high] * rho_a[high]) @ rows[high]
+                keep = bad <= 0.0
+            act, side, target, rho_a = act[keep], side[keep], target[keep], rho_a[keep]
         no_rows = d[_EMPTY_I]
         return _Start(_EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy())
 

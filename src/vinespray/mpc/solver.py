@@ -25,7 +25,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import numpy as np
 import scipy.linalg
@@ -41,12 +41,34 @@ log = logging.getLogger(__name__)
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-# The stacked trajectory Z (9, N), grouped by axis: the x axis' rows a_Bx, a_Ax (inputs at steps
-# 0..N-1), p_Bx, p_Ax, v_Bx, v_Ax (states at 1..N), then the z axis' rows a_Sz, p_Sz, v_Sz.
+# One solve's numbers live in one flat array ``out`` (6 (N+1) + 3 N + 2 N,): the states
+# x(0..N) row by row, then the inputs u(0..N-1), then the outputs y(1..N); ``Solution.x``, ``.u``
+# and ``.y`` are reshaped views of it. Each axis works on its own rows, gathered from ``out``:
+# per channel of the axis its accelerations a(0..N-1), positions p(1..N), velocities v(1..N).
 _AXES = ((0, 1), (2,))  # channels (0 base x, 1 arm x, 2 spray z) of the x and the z axis
-_U_ROWS = np.array([0, 1, 6])  # Z rows of u = [a_Bx, a_Ax, a_Sz]
-_X_ROWS = np.array([2, 3, 7, 4, 5, 8])  # Z rows of x = [p_Bx, p_Ax, p_Sz, v_Bx, v_Ax, v_Sz]
 _DENSE_GAIN_MAX_ENTRIES = 600_000  # above this, per-axis input gains and a rollout
+
+
+def _layout(n: int) -> tuple[slice, slice, slice]:
+    """Slices of ``out`` holding x(0..N), u(0..N-1) and y(1..N)."""
+    x = slice(0, 6 * (n + 1))
+    u = slice(x.stop, x.stop + 3 * n)
+    y = slice(u.stop, u.stop + 2 * n)
+    return x, u, y
+
+
+def _axis_gather(channels: tuple[int, ...], n: int) -> NDArray[np.intp]:
+    """Indices into ``out`` of an axis' rows: per kind (a, p, v), per channel, per step."""
+    _, u, _ = _layout(n)
+    k = np.arange(n)
+    parts = []
+    for kind in range(3):
+        for c in channels:
+            if kind == 0:
+                parts.append(u.start + 3 * k + c)  # a_c(k), k = 0..N-1
+            else:
+                parts.append(6 * (k + 1) + 3 * (kind - 1) + c)  # p_c / v_c at step k + 1
+    return np.concatenate(parts).astype(np.intp)
 
 
 class MPCInputError(VinesprayError, ValueError):
@@ -80,7 +102,7 @@ class Solution:
     objective: float
     slack_max: float
     n_active: int
-    _bounds: tuple[tuple[int, ActiveSetResult], ...] = field(default=(), repr=False)
+    _bounds: tuple[tuple[IntArray, ActiveSetResult], ...] = field(default=(), repr=False)
 
     @property
     def found(self) -> bool:
@@ -89,42 +111,51 @@ class Solution:
 
     @cached_property
     def _codes_duals(self) -> tuple[NDArray[np.int8], FloatArray]:
+        """Codes and multipliers laid out like ``out`` (x, u, y)."""
         n = self.u.shape[0]
-        codes = np.zeros(9 * n, dtype=np.int8)
-        duals = np.zeros(9 * n)
-        for first, res in self._bounds:
-            codes[first + res.active] = -res.side
-            duals[first + res.active] = res.mu_active
-            codes[first + res.saturated] = -2 * res.saturated_side
-            duals[first + res.saturated] = res.mu_saturated
-        return codes.reshape(9, n), duals.reshape(9, n)
+        size = _layout(n)[2].stop
+        codes = np.zeros(size, dtype=np.int8)
+        duals = np.zeros(size)
+        for gather, res in self._bounds:
+            codes[gather[res.active]] = -res.side
+            duals[gather[res.active]] = res.mu_active
+            codes[gather[res.saturated]] = -2 * res.saturated_side
+            duals[gather[res.saturated]] = res.mu_saturated
+        return codes, duals
+
+    def _part(self, arr: Any, which: str) -> Any:
+        n = self.u.shape[0]
+        x, u, _ = _layout(n)
+        if which == "u":
+            return arr[u].reshape(n, 3)
+        return arr[x].reshape(n + 1, 6)[1:]
 
     @property
     def active_u(self) -> NDArray[np.int8]:
         """(N, 3) bound codes of ``u``."""
-        return self._codes_duals[0][_U_ROWS].T
+        return self._part(self._codes_duals[0], "u")
 
     @property
     def active_x(self) -> NDArray[np.int8]:
         """(N, 6) bound codes of ``x[1:]``."""
-        return self._codes_duals[0][_X_ROWS].T
+        return self._part(self._codes_duals[0], "x")
 
     @property
     def dual_u(self) -> FloatArray:
         """(N, 3) multipliers of the bounds of ``u``."""
-        return self._codes_duals[1][_U_ROWS].T
+        return self._part(self._codes_duals[1], "u")
 
     @property
     def dual_x(self) -> FloatArray:
         """(N, 6) multipliers of the bounds of ``x[1:]``."""
-        return self._codes_duals[1][_X_ROWS].T
+        return self._part(self._codes_duals[1], "x")
 
 
 class _Axis:
     """Condensed QP of one axis. Its inputs ``U`` are its channels' accelerations, stacked; its
-    rows ``v`` (3 nc N) are its slice of Z: accelerations, positions, velocities per channel."""
+    rows ``v`` (3 nc N) are, per kind (acceleration, position, velocity) and channel, N steps."""
 
-    def __init__(self, cfg: MPCConfig, channels: tuple[int, ...], first_row: int, tol: float):
+    def __init__(self, cfg: MPCConfig, channels: tuple[int, ...], tol: float) -> None:
         n_steps, dt = cfg.horizon, cfg.dt
         nc = len(channels)
         n = nc * n_steps
@@ -180,7 +211,7 @@ class _Axis:
         self.qp = DualActiveSet(d, lo, hi, rho, tol=tol, max_iter=cfg.max_iter)
         self.channels = channels
         self.n_steps = n_steps
-        self.rows = slice(first_row * n_steps, (first_row + 3 * nc) * n_steps)
+        self.gather = _axis_gather(channels, n_steps)  # its rows in ``out``
         # Columns of theta_all = [x0 (6), y_ref.ravel() (2N)] making this axis' theta.
         ref_col = 0 if channels[0] != 2 else 1
         self.theta_cols = np.concatenate(
@@ -203,8 +234,9 @@ class _Axis:
         shifted = step != 0
         at_last = step == n - 1
         if at_last.any():
-            alone = np.isin(rows[at_last] - 1, rows, invert=True)
-            shifted[np.flatnonzero(at_last)[alone]] = False
+            held = set(rows.tolist())
+            for j in np.flatnonzero(at_last).tolist():
+                shifted[j] = int(rows[j]) - 1 in held
             active = np.concatenate((rows[shifted] - 1, rows[at_last]))
             side = np.concatenate((sides[shifted], sides[at_last]))
         else:
@@ -234,21 +266,31 @@ class TaskSpaceMPC:
         cfg = self.cfg
         n = cfg.horizon
         self.tol = tol
-        self._axes = (_Axis(cfg, _AXES[0], 0, tol), _Axis(cfg, _AXES[1], 6, tol))
+        self._axes = tuple(_Axis(cfg, channels, tol) for channels in _AXES)
+        xs, us, ys = _layout(n)
+        self._slices = (xs, us, ys)
+        size = ys.stop
         n_theta = 6 + 2 * n
-        self._dense = 9 * n * n_theta <= _DENSE_GAIN_MAX_ENTRIES
+        self._dense = size * n_theta <= _DENSE_GAIN_MAX_ENTRIES
+        lo = np.full(size, -math.inf)
+        hi = np.full(size, math.inf)
+        for ax in self._axes:
+            lo[ax.gather] = ax.qp.lo
+            hi[ax.gather] = ax.qp.hi
+        self._lo, self._hi = lo[6:], hi[6:]  # out[6:], the part a solve computes
+        weight = np.zeros(size)
+        weight[us] = np.tile(np.square(np.asarray(cfg.w_accel)), n)
+        weight[6 + 1 : xs.stop : 6] = cfg.w_arm_offset**2
+        self._weight = weight[6:]
         if self._dense:
-            # Z.ravel() = gain @ [x0, y_ref.ravel()]: the whole unconstrained trajectory.
-            gain = np.zeros((9 * n, n_theta))
+            # out[6:] = gain @ [x0, y_ref.ravel()]: the whole unconstrained trajectory.
+            gain = np.zeros((size, n_theta))
             for ax in self._axes:
-                gain[ax.rows.start : ax.rows.stop, ax.theta_cols] = ax.gain_v
-            self._gain = gain
-        self._lo = np.concatenate([ax.qp.lo for ax in self._axes])
-        self._hi = np.concatenate([ax.qp.hi for ax in self._axes])
-        weight = np.zeros((9, n))
-        weight[_U_ROWS] = np.square(np.asarray(cfg.w_accel))[:, None]
-        weight[_X_ROWS[1]] = cfg.w_arm_offset**2
-        self._weight = weight.reshape(-1)
+                gain[np.ix_(ax.gather, ax.theta_cols)] = ax.gain_v
+            p_rows = np.arange(6, xs.stop, 6)  # p_Bx(k), k = 1..N
+            gain[ys.start : ys.stop : 2] = gain[p_rows] + gain[p_rows + 1]
+            gain[ys.start + 1 : ys.stop : 2] = gain[p_rows + 2]
+            self._gain = np.ascontiguousarray(gain[6:])
         log.debug("TaskSpaceMPC(N=%d): dense gain %s", n, self._dense)
 
     # -- public --------------------------------------------------------------------------------
@@ -274,16 +316,21 @@ class TaskSpaceMPC:
         """
         t_start = time.perf_counter()
         x0a, yra, theta = self._parse(x0, y_ref)
+        out = np.empty(self._slices[2].stop)
+        out[:6] = x0a
+        z = out[6:]
         if self._dense:
-            z = self._gain @ theta
+            np.matmul(self._gain, theta, out=z)
         else:
-            z = np.concatenate([self._rollout_axis(ax, theta) for ax in self._axes])
+            for ax in self._axes:
+                out[ax.gather] = self._rollout_axis(ax, theta)
+            self._outputs(out)
         viol = np.maximum(self._lo - z, z - self._hi)
         if viol.max() <= self.tol:
             for ax in self._axes:
                 ax.warm = None
-            return self._finish(z, x0a, yra, t_start, SolveStatus.OPTIMAL, 0, ())
-        return self._solve_constrained(z, viol, x0a, yra, t_start, warm_start, check)
+            return self._finish(out, yra, t_start, SolveStatus.OPTIMAL, 0, ())
+        return self._solve_constrained(out, viol, x0a, yra, t_start, warm_start, check)
 
     # -- internals -----------------------------------------------------------------------------
 
@@ -310,6 +357,14 @@ class TaskSpaceMPC:
         where = f"x0[{i}]" if i < 6 else f"y_ref[{(i - 6) // 2}, {(i - 6) % 2}]"
         raise MPCInputError(f"{where} = {theta[i]}: must be finite")
 
+    def _outputs(self, out: FloatArray) -> None:
+        """Fill y(1..N) of ``out`` from its states."""
+        xs, _, ys = self._slices
+        x = out[xs].reshape(-1, 6)[1:]
+        y = out[ys].reshape(-1, 2)
+        np.add(x[:, 0], x[:, 1], out=y[:, 0])
+        y[:, 1] = x[:, 2]
+
     def _rollout_axis(self, ax: _Axis, theta: FloatArray) -> FloatArray:
         """One axis' rows (3 nc N) at its unconstrained optimum: its inputs from the gain, the
         states by integrating them (cheaper than a full-trajectory gain for long horizons)."""
@@ -321,7 +376,7 @@ class TaskSpaceMPC:
 
     def _solve_constrained(
         self,
-        z: FloatArray,
+        out: FloatArray,
         viol: FloatArray,
         x0: FloatArray,
         y_ref: FloatArray,
@@ -333,18 +388,20 @@ class TaskSpaceMPC:
         status = SolveStatus.OPTIMAL
         iterations = 0
         for ax in self._axes:
-            if viol[ax.rows].max() <= self.tol:
+            rows = ax.gather
+            if viol[rows - 6].max() <= self.tol:
                 ax.warm = None
                 continue
             guess = ax.warm_guess() if warm_start else None
-            res = ax.qp.solve(z[ax.rows], guess=guess)
+            res = ax.qp.solve(out[rows], guess=guess)
             iterations += res.iterations
             if res.status is not SolveStatus.OPTIMAL:
                 status = res.status
             ax.warm = res if res.status is SolveStatus.OPTIMAL else None
             results.append((ax, res))
-            z[ax.rows] = res.v
-        sol = self._finish(z, x0, y_ref, t_start, status, iterations, results)
+            out[rows] = res.v
+        self._outputs(out)
+        sol = self._finish(out, y_ref, t_start, status, iterations, results)
         if status is not SolveStatus.OPTIMAL:
             log.warning("MPC solve ended %s after %d iterations", status.value, iterations)
         if check and status is not SolveStatus.OPTIMAL:
@@ -361,8 +418,7 @@ class TaskSpaceMPC:
 
     def _finish(
         self,
-        z: FloatArray,
-        x0: FloatArray,
+        out: FloatArray,
         y_ref: FloatArray,
         t_start: float,
         status: SolveStatus,
@@ -370,13 +426,9 @@ class TaskSpaceMPC:
         results: Sequence[tuple[_Axis, ActiveSetResult]],
     ) -> Solution:
         n = self.cfg.horizon
-        zz = z.reshape(9, n)
-        x = np.empty((n + 1, 6))
-        x[0] = x0
-        x[1:] = zz[_X_ROWS].T
-        y = np.empty((n, 2))
-        np.add(zz[2], zz[3], out=y[:, 0])
-        y[:, 1] = zz[7]
+        xs, us, ys = self._slices
+        y = out[ys].reshape(n, 2)
+        z = out[6:]
         e = y - y_ref
         objective = float(self.cfg.w_track * np.vdot(e, e) + np.vdot(self._weight, z * z))
         slack_max = 0.0
@@ -384,14 +436,14 @@ class TaskSpaceMPC:
         bounds = []
         for ax, res in results:
             n_active += res.active.size + res.saturated.size
-            bounds.append((ax.rows.start, res))
+            bounds.append((ax.gather, res))
             if res.saturated.size:
-                zi = ax.rows.start + res.saturated
-                over = np.maximum(self._lo[zi] - z[zi], z[zi] - self._hi[zi])
+                zi = ax.gather[res.saturated]
+                over = np.maximum(self._lo[zi - 6] - out[zi], out[zi] - self._hi[zi - 6])
                 slack_max = max(slack_max, float(over.max()))
         return Solution(
-            u=zz[_U_ROWS].T,
-            x=x,
+            u=out[us].reshape(n, 3),
+            x=out[xs].reshape(n + 1, 6),
             y=y,
             status=status,
             iterations=iterations,
