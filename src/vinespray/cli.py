@@ -1,4 +1,4 @@
-"""The ``vinespray`` command line: run, validate, config, figure5.
+"""The ``vinespray`` command line: run, compare, validate, config, figure5.
 
 Every error a user can cause is reported as one line on stderr with a non-zero exit code (2 for
 bad input), never a traceback (set ``VINESPRAY_DEBUG=1`` to see one).
@@ -121,6 +121,33 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0 if metrics["finished"] else 3
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from vinespray.feasibility import check_row
+    from vinespray.report.compare import compare, sweep, write_comparison
+
+    row, config = _load(args)
+    for warning in check_row(row, config):
+        log.warning("%s", warning)
+    quiet = args.quiet or not sys.stderr.isatty()
+
+    def say(label: str) -> None:
+        if not quiet:
+            sys.stderr.write(f"vinespray compare: {label}\n")
+
+    comp = compare(row, config, plant=args.plant, progress=say)
+    points = sweep(row, comp.config, progress=say) if args.sweep else None
+    write_comparison(comp, args.out, sweep_points=points)
+    for res in comp.results.values():
+        m = res.metrics
+        print(
+            f"{res.label:28s} {res.row_time_s:7.1f} s {m['liquid_l']:6.3f} L coverage "
+            f"{100 * m['coverage']:5.1f} % waste {100 * m['waste']:5.1f} % overdose "
+            f"{100 * m['overdose']:5.1f} %"
+        )
+    print(f"-> {args.out}/comparison.md")
+    return 0
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from vinespray.feasibility import check_row
 
@@ -181,6 +208,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "compare", help="vinespray beside a constant-speed arm and two booms on one row"
+    )
+    with_row(p)
+    p.add_argument("--out", required=True, help="output directory (replaced when complete)")
+    p.add_argument("--plant", choices=("physics", "kinematic"), help="override sim.plant")
+    p.add_argument(
+        "--sweep",
+        action="store_true",
+        help="also sweep spray width and edge offsets for every method (kinematic plant, minutes)",
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("validate", help="check a row file (and a configuration) without running")
     with_row(p)

@@ -21,7 +21,10 @@ class ReferenceConfig:
     around, ``boundary_offset`` inside its upper and lower boundaries and ``corner_offset``
     inside its ends and its four corners, at ``boundary_speed``; the strokes follow. That pass
     puts the liquid the edge cells need just inside the edge, so the strokes can turn farther
-    inside (``height_offset``, ``end_offset``) and less spray lands beyond the foliage.
+    inside (``height_offset``, ``end_offset``) and less spray lands beyond the foliage. With
+    ``lead_out`` the path leaves the last segment level to ``lead_out`` past the row's end, so the
+    spray frame comes to rest outside the foliage (the pump follows the foliage under the spray
+    frame: a reference that ended inside it would spray in place until the robot stops).
     """
 
     spray_width: float = 0.25  # [m] largest distance between neighbouring vertical strokes
@@ -32,6 +35,7 @@ class ReferenceConfig:
     boundary_offset: float = 0.2  # [m] that pass this far inside the upper and lower boundaries
     corner_offset: float = 0.15  # [m] ... and this far inside the segment's ends and corners
     boundary_speed: float | None = None  # [m/s] speed along that pass (None: ``speed``)
+    lead_out: float = 0.0  # [m] the path ends this far past the row's end, level, pump off
 
     def __post_init__(self) -> None:
         for name, zero_ok in (
@@ -41,6 +45,7 @@ class ReferenceConfig:
             ("end_offset", True),
             ("boundary_offset", True),
             ("corner_offset", True),
+            ("lead_out", True),
         ):
             value = getattr(self, name)
             is_number = isinstance(value, int | float) and not isinstance(value, bool)

@@ -28,7 +28,8 @@ segment's first stroke goes up, upper-left when it goes down): along the ``bound
 band from ``start + corner_offset`` to ``end - corner_offset``, with a vertex in each of the four
 corners ``corner_offset`` inside both the end and the boundary (clamped to mid-band where the
 foliage is thinner, and to the segment's middle where it is shorter than twice the offset). Its
-edges carry ``speed_scale = boundary_speed / speed``.
+edges carry ``speed_scale = boundary_speed / speed``. With ``lead_out`` a last, level edge leads
+from the last stroke's end to ``lead_out`` past the row's end (pump off, like a gap crossing).
 """
 
 from __future__ import annotations
@@ -214,6 +215,11 @@ def lawnmower_path(
         seg_of_edge.append(np.full(len(verts) - 1, i, dtype=np.intp))
         loop_edge.append(on_loop)
         up = not last_up
+    if config.lead_out > 0.0:
+        last = pieces[-1][-1]
+        pieces.append(np.array([[row.end + config.lead_out, last[1]]]))
+        seg_of_edge.append(np.array([GAP], dtype=np.intp))
+        loop_edge.append(np.zeros(1, dtype=bool))
     all_vertices = np.concatenate(pieces)
     keep_v, keep_e = _kept_edges(all_vertices)
     vertices = all_vertices[keep_v]

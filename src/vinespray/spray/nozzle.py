@@ -295,7 +295,8 @@ def reference_for_nozzle(
     :data:`EDGE_OFFSETS_PER_RADIUS` of the footprint radius times ``offset_scale`` [-].
 
     ``speed`` [m/s] is the path speed; the boundary pass runs at
-    :data:`BOUNDARY_SPEED_SHARE` of it.
+    :data:`BOUNDARY_SPEED_SHARE` of it. The path leads out one footprint radius past the row's
+    end, so the spray frame comes to rest where its spray misses the foliage.
     """
     require(
         math.isfinite(offset_scale) and offset_scale >= 0.0,
@@ -314,5 +315,6 @@ def reference_for_nozzle(
         speed=speed,
         boundary_pass=True,
         boundary_speed=round(BOUNDARY_SPEED_SHARE * speed, 6),
+        lead_out=round(radius, 3),
         **offsets,
     )
