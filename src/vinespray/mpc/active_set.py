@@ -288,7 +288,7 @@ class DualActiveSet:
         v_unc: FloatArray,
         *,
         guess: Guess | None = None,
-        rounds: int = 2,
+        rounds: int = 3,
     ) -> ActiveSetResult:
         """Solve for the outputs at the unconstrained optimum ``v_unc`` (m,), optionally warm
         started from a ``guess`` of the active and saturated sets.
