@@ -485,18 +485,33 @@ def _launch(system: RosSystem, *args: str) -> subprocess.Popen[bytes]:
     return system.start("launch", argv)
 
 
+TINY_ROW = """\
+version: 1
+name: tiny-row
+segments:
+  - x:     [0.30, 0.60]
+    lower: [0.60, 0.60]
+    upper: [0.90, 0.95]
+"""
+
+
 def test_sim_launch_file_runs_the_whole_row(ros_sim_time: RosSystem, tmp_path: Path) -> None:
     system = ros_sim_time
-    log_dir = tmp_path / "run"
+    row, log_dir = tmp_path / "tiny_row.yaml", tmp_path / "run"
+    row.write_text(TINY_ROW)
     proc = _launch(
-        system, "sim.launch", f"row:={SHORT_ROW}", "lockstep:=true", f"log_dir:={log_dir}",
+        system, "sim.launch", f"row:={row}", "lockstep:=true", f"log_dir:={log_dir}",
         "exit_when_done:=true",
     )  # fmt: skip
     _wait_for("roslaunch to end with the row", lambda: proc.poll() is not None, system)
     metrics = json.loads((log_dir / "metrics.json").read_text())
     assert metrics["finished"], system.output("launch")
-    _, expected = _in_process()
-    assert metrics["duration_s"] == pytest.approx(expected["duration_s"], abs=0.1)
+    cfg = RunConfig()
+    expected = simulate(
+        cfg.replace(sim=dataclasses.replace(cfg.sim, plant="kinematic")), load_row(row)
+    )
+    assert metrics["duration_s"] == pytest.approx(expected.sim_time_s, abs=0.1)
+    assert metrics["row"]["name"] == "tiny-row"
 
 
 def test_paper_launch_file_uses_the_robot_names(ros_sim_time: RosSystem) -> None:

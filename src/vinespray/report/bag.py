@@ -78,19 +78,22 @@ def _rosbags() -> Any:
 
 
 class _Messages:
-    """Builds messages of one rosbags type store; fields not given take their zero value."""
+    """Builds messages of one rosbags type store; fields not given take their zero value.
+
+    The zero values are made once per type and shared between messages (nothing here changes a
+    message after making it)."""
 
     def __init__(self, typestore: Any) -> None:
         self.ts = typestore
-        self._fields: dict[str, list[tuple[str, Any]]] = {}
+        self._defaults: dict[str, dict[str, Any]] = {}
 
     def make(self, msgtype: str, **given: Any) -> Any:
         """A ``msgtype`` message (e.g. ``"std_msgs/msg/Bool"``) with the ``given`` fields."""
-        fields = self._fields.get(msgtype)
-        if fields is None:
-            fields = self._fields[msgtype] = list(self.ts.fielddefs[msgtype][1])
-        values = {name: given[name] if name in given else self._zero(kind) for name, kind in fields}
-        return self.ts.types[msgtype](**values)
+        defaults = self._defaults.get(msgtype)
+        if defaults is None:
+            fields = self.ts.fielddefs[msgtype][1]
+            defaults = self._defaults[msgtype] = {name: self._zero(kind) for name, kind in fields}
+        return self.ts.types[msgtype](**{**defaults, **given})
 
     def _zero(self, kind: tuple[int, Any]) -> Any:
         node, spec = kind
@@ -190,7 +193,7 @@ def _static_messages(run: SimRun, m: _Messages, t0: float) -> Iterator[tuple[str
     yield _topic(names.FOLIAGE), m.make("visualization_msgs/msg/MarkerArray", markers=markers)
 
 
-def _status_message(m: _Messages, t: float, status: str, reason: str, tau: float) -> Any:
+def _status_message(m: _Messages, header: Any, status: str, reason: str, tau: float) -> Any:
     kv = "diagnostic_msgs/msg/KeyValue"
     entry = m.make(
         "diagnostic_msgs/msg/DiagnosticStatus",
@@ -203,7 +206,7 @@ def _status_message(m: _Messages, t: float, status: str, reason: str, tau: float
             m.make(kv, key="tau_s", value=f"{tau:.6g}"),
         ],
     )
-    return m.make("diagnostic_msgs/msg/DiagnosticArray", header=m.header(t), status=[entry])
+    return m.make("diagnostic_msgs/msg/DiagnosticArray", header=header, status=[entry])
 
 
 def _reasons(run: SimRun, start_time: float) -> Callable[[float], str]:
@@ -242,7 +245,7 @@ def run_messages(
     next_status = -math.inf
     topics = {key: _topic(getattr(names, key)) for key in _TOPIC_KEYS}
     for k, t in enumerate(t_all.tolist()):
-        header = m.header(t)
+        header, header_odom = m.header(t), m.header(t, frame)
         q = c["q"][k]
         if np.isfinite(q).all():
             yield (
@@ -269,7 +272,7 @@ def run_messages(
                 t,
                 m.make(
                     "nav_msgs/msg/Odometry",
-                    header=m.header(t, frame),
+                    header=header_odom,
                     child_frame_id=child,
                     pose=pose,
                     twist=twist,
@@ -296,7 +299,7 @@ def run_messages(
                     t,
                     m.make(
                         "geometry_msgs/msg/PointStamped",
-                        header=m.header(t, frame),
+                        header=header_odom,
                         point=m.point(px, py, pz),
                     ),
                 )
@@ -304,7 +307,7 @@ def run_messages(
         now = (status, reason_at(t))
         if now != last_status or t >= next_status:
             last_status, next_status = now, t + STATUS_PERIOD
-            yield topics["DIAGNOSTICS"], t, _status_message(m, t, *now, float(c["tau"][k]))
+            yield topics["DIAGNOSTICS"], t, _status_message(m, header, *now, float(c["tau"][k]))
 
 
 def _ns(t: float) -> int:
