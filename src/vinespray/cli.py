@@ -15,8 +15,13 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
-from vinespray import __version__
-from vinespray.errors import VinesprayError
+# One BLAS thread: the controller's matrices are small, and BLAS threads on a 2-core machine
+# only add latency (set before numpy is first imported; the user's own setting wins).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from vinespray import __version__  # noqa: E402
+from vinespray.errors import VinesprayError  # noqa: E402
 
 if TYPE_CHECKING:
     from vinespray.config import RunConfig
