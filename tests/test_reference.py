@@ -439,9 +439,9 @@ def test_given_vertex_times_replace_the_speeds():
 
 
 def test_edge_option_validation():
-    with pytest.raises(ConfigError, match="^end_offset"):
+    with pytest.raises(ConfigError, match=r"^end_offset"):
         ReferenceConfig(end_offset=-0.1)
-    with pytest.raises(ConfigError, match="^boundary_speed"):
+    with pytest.raises(ConfigError, match=r"^boundary_speed"):
         ReferenceConfig(boundary_speed=0.0)
-    with pytest.raises(ConfigError, match="^boundary_pass"):
+    with pytest.raises(ConfigError, match=r"^boundary_pass"):
         ReferenceConfig(boundary_pass=1)  # type: ignore[arg-type]
