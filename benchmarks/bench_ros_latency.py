@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import json
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -76,7 +78,10 @@ def over_ros(work: Path, *, lockstep: bool, seconds: float) -> dict[str, np.ndar
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds on wall time")
-    args = parser.parse_args()
+    args, _ = parser.parse_known_args()  # `./dev bench` passes its arguments to every benchmark
+    if shutil.which("rosmaster") is None or importlib.util.find_spec("rospy") is None:
+        print("bench_ros_latency: skipped, ROS 1 is not installed (tools/install-ros.sh)")
+        return
     cfg = RunConfig()
     cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, plant="kinematic"))
     run = simulate(cfg, load_row(ROW))

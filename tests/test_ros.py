@@ -8,6 +8,7 @@ pure parts (feedback assembly, message conversions) are tested without a master.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import math
 import shutil
@@ -312,9 +313,10 @@ def test_short_row_over_ros_matches_the_in_process_run(
         "robot", "sim", f"_row:={SHORT_ROW}", "_plant:=kinematic", "_lockstep:=true",
         f"_log:={robot_log}",
     )  # fmt: skip
+    bags = importlib.util.find_spec("rosbags") is not None
     controller = system.node(
         "controller", "controller", f"_row:={SHORT_ROW}", f"_log_dir:={log_dir}",
-        "_exit_when_done:=true", "_bag:=true",
+        "_exit_when_done:=true", f"_bag:={str(bags).lower()}",
     )  # fmt: skip
     _wait_for("the row to finish", lambda: controller.poll() is not None, system)
     assert controller.returncode == 0, system.output("controller")
@@ -362,13 +364,13 @@ def test_short_row_over_ros_matches_the_in_process_run(
     last = [s for s in statuses if "status" in s][-1]
     assert last["status"] == "finished" and last["level"] == 0
     assert int(last["rejected_joint_states"]) >= 5 and int(last["rejected_odometry"]) >= 5
-    # the ROS run's log also went into a ROS 1 bag and an MCAP file
-    assert got["bags"] == [str(log_dir / "run.bag"), str(log_dir / "run.mcap")]
-    from rosbags.rosbag1 import Reader
+    if bags:  # the ROS run's log also went into a ROS 1 bag and an MCAP file
+        assert got["bags"] == [str(log_dir / "run.bag"), str(log_dir / "run.mcap")]
+        from rosbags.rosbag1 import Reader
 
-    with Reader(log_dir / "run.bag") as bag:
-        counts = {c.topic: c.msgcount for c in bag.connections}
-    assert counts["/joint_states"] == got["ros"]["steps"]
+        with Reader(log_dir / "run.bag") as bag:
+            counts = {c.topic: c.msgcount for c in bag.connections}
+        assert counts["/joint_states"] == got["ros"]["steps"]
     _print_latency("lockstep, sim time", got["ros"], robot["command_ms"])
     print(f"true spray path vs in-process: {1e3 * rms:.3f} mm RMS, {1e3 * worst:.3f} mm max")
 

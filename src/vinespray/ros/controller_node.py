@@ -38,6 +38,7 @@ from visualization_msgs.msg import MarkerArray
 
 from vinespray.config import PRESETS, RunConfig, load_config
 from vinespray.controller import Command, Feedback
+from vinespray.errors import VinesprayError
 from vinespray.ros import names
 from vinespray.ros.conversions import (
     command_msgs,
@@ -277,7 +278,11 @@ class ControllerNode:
                 self._written = True
                 return
             self._written = True
-            metrics = self.runlog.write(self.settings.log_dir, bags=self.settings.bag)
+            try:
+                metrics = self.runlog.write(self.settings.log_dir, bags=self.settings.bag)
+            except (VinesprayError, OSError) as exc:
+                rospy.logerr(f"could not write the run log to {self.settings.log_dir}: {exc}")
+                return
         timing = metrics["ros"]
         rospy.loginfo(
             f"run log in {self.settings.log_dir}: {timing['steps']} steps, latency "
