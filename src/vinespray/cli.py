@@ -95,10 +95,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         paper_run = None
         if not args.no_paper:
             paper = paper_config()
+            # the paper's reference, MPC, gains and rates on this robot, plant and nozzle
             paper = paper.replace(
                 sim=config.sim,
                 robot=config.robot,
-                reference=config.reference,
                 nozzle=config.nozzle,
                 deposition=config.deposition,
             )
@@ -112,6 +112,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         paper_run=paper_run,
         title=f"vinespray run: {row.name or Path(args.row).stem}",
     )
+    if args.bag:
+        from vinespray.report.bag import write_bags
+
+        write_bags(run, args.out)
     opt = metrics["tracking_mm"]["vs_optimal"]
     speed = metrics["base_speed_mps"]
     spray = metrics["spray"]
@@ -210,6 +214,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-paper",
         action="store_true",
         help="skip the comparison run with the paper's 10 Hz set-up",
+    )
+    p.add_argument(
+        "--bag",
+        action="store_true",
+        help="also write the run as a ROS 1 bag and MCAP (run.bag, run.mcap)",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)

@@ -143,6 +143,12 @@ class SprayController:
         """[s] reference time: how far along the lawnmower reference the controller is."""
         return self._tau
 
+    @property
+    def plan_states(self) -> list[list[float]] | None:
+        """The current MPC plan's states ``x(0..N)`` (N+1 rows of
+        ``[p_Bx, p_Ax, p_Sz, v_Bx, v_Ax, v_Sz]``), or None before the first plan. Do not modify."""
+        return self._plan_x
+
     def request_stop(self, reason: str = "stop requested") -> None:
         """Stop safely and stay stopped until :meth:`resume` is called."""
         self._latched = reason

@@ -93,7 +93,7 @@ class FeedbackMonitor:
             age = now - last.t
             if age > self.config.feedback_timeout:
                 timeout = self.config.feedback_timeout
-                return f"stale feedback: last fresh one is {age:.3f} s old (timeout {timeout} s)"
+                return f"stale feedback: none fresh for more than {timeout} s"
             return ""  # keep using the last fresh feedback until the time-out
         q = fb.q
         if q.shape != self._q_lo.shape:
@@ -104,7 +104,8 @@ class FeedbackMonitor:
             return "feedback contains NaN or infinite values"
         age = now - fb.t
         if age > self.config.feedback_timeout:
-            return f"stale feedback: {age:.3f} s old (timeout {self.config.feedback_timeout} s)"
+            timeout = self.config.feedback_timeout
+            return f"stale feedback: a measurement older than {timeout} s"
         for j, (v, lo, hi) in enumerate(zip(q_list, self._q_lo_list, self._q_hi_list, strict=True)):
             if v < lo or v > hi:
                 return f"joint {j + 1} at {v:.4f} rad is outside its limits"

@@ -29,7 +29,8 @@ BoolArray = NDArray[np.bool_]
 TALLEST_SHARE = 0.2  # the tallest 20 % of the foliage length
 
 
-def _stats(values: FloatArray) -> dict[str, float]:
+def summary_stats(values: FloatArray) -> dict[str, float]:
+    """mean, median, p99 and max of the finite values (zeros when there are none)."""
     v = values[np.isfinite(values)]
     if v.size == 0:
         return {"mean": 0.0, "median": 0.0, "p99": 0.0, "max": 0.0}
@@ -175,8 +176,8 @@ def run_metrics(run: SimRun, *, spray: dict[str, float] | None = None) -> dict[s
         },
         "base_speed_mps": base_speed(run),
         "compute_ms": {
-            "mpc": _stats(c["mpc_ms"][c["mpc_solved"] > 0]),
-            "tsc": _stats(c["tsc_ms"][running]),
+            "mpc": summary_stats(c["mpc_ms"][c["mpc_solved"] > 0]),
+            "tsc": summary_stats(c["tsc_ms"][running]),
         },
         "realtime_factor": float(run.realtime_factor)
         if math.isfinite(run.realtime_factor)

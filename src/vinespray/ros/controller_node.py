@@ -262,7 +262,7 @@ class ControllerNode:
         self.pub_foliage.publish(foliage_markers(stamp, frame, self.row, y=y, x_offset=offset))
 
     def _publish_plan(self, now: float) -> None:
-        plan = getattr(self.ctl, "_plan_x", None)  # (N+1, 6) planned MPC states, or None
+        plan = self.ctl.plan_states  # (N+1, 6) planned MPC states, or None
         if not plan:
             return
         x = [s[0] + s[1] - self.settings.odom_offset for s in plan]

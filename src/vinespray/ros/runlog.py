@@ -22,7 +22,7 @@ from vinespray.controller import Command, Feedback, SprayController
 from vinespray.controller.types import FloatArray
 from vinespray.io_util import atomic_write
 from vinespray.reference import LawnmowerReference
-from vinespray.report.metrics import _stats, run_metrics
+from vinespray.report.metrics import run_metrics, summary_stats
 from vinespray.report.trajectory import write_trajectory_csv
 from vinespray.robot import Gen3Sprayer
 from vinespray.row.model import Row
@@ -170,8 +170,8 @@ class RunLog:
             "steps": int(c["t"].size),
             "new_feedback_steps": int(new.sum()),
             "extrapolated_steps": int((c["extrapolated"] > 0).sum()),
-            "step_ms": _stats(c["step_ms"]),
-            "latency_ms": _stats(c["latency_ms"][new]),
+            "step_ms": summary_stats(c["step_ms"]),
+            "latency_ms": summary_stats(c["latency_ms"][new]),
         }
 
     def write(self, out_dir: str | Path, *, bags: bool = False) -> dict[str, Any]:
