@@ -31,7 +31,8 @@ def test_run_finishes_the_row_at_rest(kinematic_run: SimRun) -> None:
     assert c["status"][-1] == STATUS_CODES[Status.FINISHED]
     assert c["v_base_cmd"][-1] == 0.0 and not c["qdot_cmd"][-1].any()
     # the spray frame has passed the last segment's end
-    assert c["p_spray"][:, 0].max() >= kinematic_run.row.end - 0.02
+    end_offset = kinematic_run.config.reference.end_offset  # last stroke this far inside
+    assert c["p_spray"][:, 0].max() >= kinematic_run.row.end - end_offset - 0.02
     assert all(status != "stopping" for _, status, _ in kinematic_run.events)
 
 
@@ -53,7 +54,9 @@ def test_pump_follows_the_foliage(kinematic_run: SimRun) -> None:
     c = kinematic_run.columns
     x, z = c["p_spray_meas"][:, 0], c["p_spray_meas"][:, 2]
     inside = kinematic_run.row.contains(x, z)
-    running = c["status"] == STATUS_CODES[Status.RUNNING]
+    running = (c["status"] == STATUS_CODES[Status.RUNNING]) & (
+        c["tau"] <= kinematic_run.reference.duration
+    )
     assert np.array_equal(c["pump"][running] > 0.5, inside[running])
     assert c["pump"][~running].max(initial=0.0) == 0.0 or inside[~running].any()
 

@@ -333,7 +333,10 @@ class SprayController:
         self._v_task_cmd[0], self._v_task_cmd[1] = v_mid[1], v_mid[2]
         v_base = float(v_mid[0])
         lead = self.config.pump_lead
-        pump = self._band.contains(p[0] + lead * (v_base + v_ax), p[2] + lead * v_sz)
+        # over foliage, and only while the reference runs (not while coming to rest after it)
+        pump = self._tau <= self._duration and self._band.contains(
+            p[0] + lead * (v_base + v_ax), p[2] + lead * v_sz
+        )
         return self._finish_command(now, v_base, qdot, pump=pump)
 
     def _finish_command(
