@@ -247,6 +247,7 @@ def stroke_cv(nozzle: NozzleConfig, *, spray_width: float) -> float:
     return float(np.std(summed) / np.mean(summed))
 
 
+@functools.lru_cache(maxsize=64)  # pure function of frozen settings; called per RunConfig
 def spray_width_for_overlap(
     nozzle: NozzleConfig, *, overlap: float | None = None, max_cv: float = 0.05
 ) -> float:
