@@ -215,7 +215,8 @@ class DualActiveSet:
         self.tol = tol
         self.max_iter = max_iter
         self._act = _ActiveRows(self.d, self.rho)
-        self._arange = np.arange(self.d.shape[0])
+        self._m = self.d.shape[0]
+        self._bound = np.concatenate((self.hi, self.lo))  # [upper, lower] bound of each row
 
     def violation(self, v: FloatArray) -> FloatArray:
         """(m,) how far each row is outside its bounds (<= 0 inside)."""
@@ -240,36 +241,55 @@ class DualActiveSet:
         dependent rows (``D[A, A]`` not positive definite)."""
         d, rho = self.d, self.rho
         base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
-        target = np.where(side > 0, self.lo[act], self.hi[act])
+        # The bound each row is held on: lower (side +1) or upper (side -1).
+        target = self._bound[act + self._m * (side > 0)]
         rho_a = rho[act]
+        rows = d[act]  # a fresh copy, reordered in place as rows leave
         passes = 0
         while act.size:
-            rows = d[act]
-            chol, mu, info = lapack.dposv(np.take(rows, act, axis=1), target - base[act])
+            chol, mu, info = lapack.dposv(rows[:, act], target - base[act])
             if info != 0:
                 return None
             q = side * mu
-            if q.min() >= 0.0 and not (q > rho_a).any():
+            # How far each multiplier is out of its range [0, rho] (<= 0 in range).
+            bad = np.maximum(-q, q - rho_a)
+            j = int(bad.argmax())
+            if bad[j] <= 0.0:
                 return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows)
             # The row furthest out of range leaves (saturated if above rho, else inactive); after
             # a few such passes, all rows out of range leave at once (bounds the work).
-            bad = np.maximum(-q, q - rho_a)
             passes += 1
             if passes <= _SINGLE_DROPS:
-                j = int(bad.argmax())
                 if q[j] > rho_a[j]:
                     sat = np.append(sat, act[j])
                     sat_side = np.append(sat_side, side[j])
                     base = base + (side[j] * rho_a[j]) * rows[j]
-                keep = self._arange[: act.size] != j
-            else:
-                high = q > rho_a
-                if high.any():
-                    sat = np.concatenate((sat, act[high]))
-                    sat_side = np.concatenate((sat_side, side[high]))
-                    base = base + (side[high] * rho_a[high]) @ rows[high]
-                keep = bad <= 0.0
-            act, side, target, rho_a = act[keep], side[keep], target[keep], rho_a[keep]
+                # Row j leaves: the last row takes its place (the order does not matter).
+                last = act.size - 1
+                act, side, target, rho_a = act.copy(), side.copy(), target.copy(), rho_a.copy()
+                for arr in (act, side, target, rho_a, rows):
+                    arr[j] = arr[last]
+                act, side, target, rho_a, rows = (
+                    act[:last],
+                    side[:last],
+                    target[:last],
+                    rho_a[:last],
+                    rows[:last],
+                )
+                continue
+            high = q > rho_a
+            if high.any():
+                sat = np.concatenate((sat, act[high]))
+                sat_side = np.concatenate((sat_side, side[high]))
+                base = base + (side[high] * rho_a[high]) @ rows[high]
+            keep = bad <= 0.0
+            act, side, target, rho_a, rows = (
+                act[keep],
+                side[keep],
+                target[keep],
+                rho_a[keep],
+                rows[keep],
+            )
         no_rows = d[_EMPTY_I]
         return _Start(_EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy())
 
