@@ -206,10 +206,13 @@ def build_parser() -> argparse.ArgumentParser:
             help="settings to start from when no --config is given",
         )
 
+    def with_simulation(p: argparse.ArgumentParser) -> None:
+        with_row(p)
+        p.add_argument("--out", required=True, help="output directory (replaced when complete)")
+        p.add_argument("--plant", choices=("physics", "kinematic"), help="override sim.plant")
+
     p = sub.add_parser("run", help="spray a row in simulation and write the report")
-    with_row(p)
-    p.add_argument("--out", required=True, help="output directory (replaced when complete)")
-    p.add_argument("--plant", choices=("physics", "kinematic"), help="override sim.plant")
+    with_simulation(p)
     p.add_argument(
         "--no-paper",
         action="store_true",
@@ -226,9 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "compare", help="vinespray beside a constant-speed arm and two booms on one row"
     )
-    with_row(p)
-    p.add_argument("--out", required=True, help="output directory (replaced when complete)")
-    p.add_argument("--plant", choices=("physics", "kinematic"), help="override sim.plant")
+    with_simulation(p)
     p.add_argument(
         "--sweep",
         action="store_true",
