@@ -47,7 +47,7 @@ IntArray = NDArray[np.intp]
 
 _DEPENDENT = 1e-11  # a row whose Schur complement is below this fraction of D_pp is dependent
 _POLISHES = 5  # exact re-solves of the final active set before giving up
-_SINGLE_DROPS = 2  # passes of a guess that drop one row before all out-of-range rows go
+_SINGLE_DROPS = 3  # passes of a guess that drop one row before all out-of-range rows go
 _EMPTY_I = np.zeros(0, dtype=np.intp)
 _EMPTY_F = np.zeros(0)
 _EMPTY_I.flags.writeable = False
@@ -241,13 +241,13 @@ class DualActiveSet:
         dependent rows (``D[A, A]`` not positive definite)."""
         d, rho = self.d, self.rho
         base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
-        # The bound each row is held on: lower (side +1) or upper (side -1).
-        target = self._bound[act + self._m * (side > 0)]
+        # Row i is held on its lower (side +1) or upper (side -1) bound: D[A, A] mu = rhs.
+        rhs = self._bound[act + self._m * (side > 0)] - base[act]
         rho_a = rho[act]
         rows = d[act]  # a fresh copy, reordered in place as rows leave
         passes = 0
         while act.size:
-            chol, mu, info = lapack.dposv(rows[:, act], target - base[act])
+            chol, mu, info = lapack.dposv(rows[:, act], rhs)
             if info != 0:
                 return None
             q = side * mu
@@ -260,19 +260,21 @@ class DualActiveSet:
             # a few such passes, all rows out of range leave at once (bounds the work).
             passes += 1
             if passes <= _SINGLE_DROPS:
+                act, side, rho_a = act.copy(), side.copy(), rho_a.copy()
                 if q[j] > rho_a[j]:
                     sat = np.append(sat, act[j])
                     sat_side = np.append(sat_side, side[j])
-                    base = base + (side[j] * rho_a[j]) * rows[j]
+                    shift = (side[j] * rho_a[j]) * rows[j]
+                    base = base + shift
+                    rhs = rhs - shift[act]
                 # Row j leaves: the last row takes its place (the order does not matter).
                 last = act.size - 1
-                act, side, target, rho_a = act.copy(), side.copy(), target.copy(), rho_a.copy()
-                for arr in (act, side, target, rho_a, rows):
+                for arr in (act, side, rhs, rho_a, rows):
                     arr[j] = arr[last]
-                act, side, target, rho_a, rows = (
+                act, side, rhs, rho_a, rows = (
                     act[:last],
                     side[:last],
-                    target[:last],
+                    rhs[:last],
                     rho_a[:last],
                     rows[:last],
                 )
@@ -281,15 +283,11 @@ class DualActiveSet:
             if high.any():
                 sat = np.concatenate((sat, act[high]))
                 sat_side = np.concatenate((sat_side, side[high]))
-                base = base + (side[high] * rho_a[high]) @ rows[high]
+                shift = (side[high] * rho_a[high]) @ rows[high]
+                base = base + shift
+                rhs = rhs - shift[act]
             keep = bad <= 0.0
-            act, side, target, rho_a, rows = (
-                act[keep],
-                side[keep],
-                target[keep],
-                rho_a[keep],
-                rows[keep],
-            )
+            act, side, rhs, rho_a, rows = act[keep], side[keep], rhs[keep], rho_a[keep], rows[keep]
         no_rows = d[_EMPTY_I]
         return _Start(_EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy())
 

@@ -212,6 +212,8 @@ class _Axis:
         self.channels = channels
         self.n_steps = n_steps
         self.gather = _axis_gather(channels, n_steps)  # its rows in ``out``
+        self.gather_z = self.gather - 6  # its rows in ``out[6:]``
+        self.step_of = np.arange(3 * n) % n_steps  # the step of each row
         # Columns of theta_all = [x0 (6), y_ref.ravel() (2N)] making this axis' theta.
         ref_col = 0 if channels[0] != 2 else 1
         self.theta_cols = np.concatenate(
@@ -221,29 +223,23 @@ class _Axis:
 
     def warm_guess(self) -> Guess | None:
         """The previous active and saturated sets shifted one step earlier. A bound active at
-        the last step stays active there, and its shifted copy (one step earlier) is kept only
-        if the bound was active one step earlier too: the end-of-horizon bound moves with the
+        the last step also stays active there: the end-of-horizon bound moves with the
         horizon's end (e.g. the arm offset reaching its bound at the end), a bound held over the
         whole horizon stays held. A wrong guess costs exact re-solves, never accuracy."""
         prev = self.warm
         if prev is None:
             return None
-        n = self.n_steps
         rows, sides = prev.active, prev.side
-        step = rows % n
+        step = self.step_of[rows]
         shifted = step != 0
-        at_last = step == n - 1
+        active, side = rows[shifted] - 1, sides[shifted]
+        at_last = step == self.n_steps - 1
         if at_last.any():
-            held = set(rows.tolist())
-            for j in np.flatnonzero(at_last).tolist():
-                shifted[j] = int(rows[j]) - 1 in held
-            active = np.concatenate((rows[shifted] - 1, rows[at_last]))
-            side = np.concatenate((sides[shifted], sides[at_last]))
-        else:
-            active, side = rows[shifted] - 1, sides[shifted]
+            active = np.concatenate((active, rows[at_last]))
+            side = np.concatenate((side, sides[at_last]))
         saturated, saturated_side = prev.saturated, prev.saturated_side
         if saturated.size:
-            keep = saturated % n != 0
+            keep = self.step_of[saturated] != 0
             saturated, saturated_side = saturated[keep] - 1, saturated_side[keep]
         return Guess(active, side, saturated, saturated_side)
 
@@ -389,7 +385,7 @@ class TaskSpaceMPC:
         iterations = 0
         for ax in self._axes:
             rows = ax.gather
-            if viol[rows - 6].max() <= self.tol:
+            if viol[ax.gather_z].max() <= self.tol:
                 ax.warm = None
                 continue
             guess = ax.warm_guess() if warm_start else None
