@@ -83,6 +83,19 @@ class SimRun:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
+def _true_spray_pose(arm: Gen3Sprayer, columns: dict[str, FloatArray]) -> None:
+    """Fill ``p_spray`` and ``d_spray`` (world) from the logged true ``q`` and ``p_base``: the
+    evaluation's ground truth, computed after the run rather than in the control loop."""
+    p_world, d_world = columns["p_spray"], columns["d_spray"]
+    mount = arm.mount_offset
+    for i, q in enumerate(columns["q"]):
+        p_arm, d_arm = arm.spray_point_direction(q)
+        p_world[i] = p_arm
+        d_world[i] = d_arm
+    p_world += mount
+    p_world[:, 0] += columns["p_base"]
+
+
 def build(config: RunConfig, row: Row) -> tuple[Gen3Sprayer, SprayController, Plant]:
     """The robot model, the controller and the plant for a run, the robot at rest at the start."""
     arm = Gen3Sprayer(config.robot)
@@ -140,7 +153,6 @@ def simulate(
     pending: deque[Command] = deque()
     events: list[tuple[float, str, str]] = []
     stop_faults = [f for f in sim.faults if f.kind == "stop"]
-    mount_x, mount_y, mount_z = arm.mount_offset.tolist()
     last_status = (ctl.status, ctl.reason)
     next_progress = 1.0
     zero = np.zeros(7)
@@ -166,7 +178,6 @@ def simulate(
         if (cmd.status, cmd.reason) != last_status:
             last_status = (cmd.status, cmd.reason)
             events.append((t, cmd.status.value, cmd.reason))
-        p_arm, d_arm = arm.spray_point_direction(q)
         info = ctl.info
         p_meas = info.p_world_spray
         rec.append(
@@ -182,10 +193,12 @@ def simulate(
                 float(cmd.pump),
                 0.0,  # ref_pump, below
                 float(STATUS_CODES[cmd.status]),
-                p_arm[0] + mount_x + p_base,
-                p_arm[1] + mount_y,
-                p_arm[2] + mount_z,
-                *d_arm,
+                0.0,  # p_spray (3) and d_spray (3), from q and p_base below
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
                 p_meas[0],
                 p_meas[1],
                 p_meas[2],
@@ -211,6 +224,7 @@ def simulate(
             progress(min(ctl.tau / horizon, 1.0))
     wall = time.perf_counter() - wall0
     columns = rec.columns()
+    _true_spray_pose(arm, columns)
     columns["y_ref"][:] = ref.position(columns["tau"])
     columns["ref_pump"][:] = ref.pump(columns["tau"])
     if not ctl.done:
