@@ -327,11 +327,11 @@ class DualActiveSet:
                 # The guess is the optimum, solved exactly.
                 return ActiveSetResult(
                     SolveStatus.OPTIMAL, 0, st.act, st.side, st.mu, st.sat, st.sat_side,
-                    st.sat_side * self.rho[st.sat], st.v,
+                    st.sat_side * self.rho[st.sat] if st.sat.size else _EMPTY_F, st.v,
                 )  # fmt: skip
             if attempt == rounds:
                 break
-            new = np.flatnonzero(viol > tol)
+            new = (viol > tol).nonzero()[0]
             new_side = np.where(st.v[new] < self.lo[new], 1, -1)
             sat, sat_side = st.sat, st.sat_side
             if sat.size and (back := np.isin(sat, new)).any():
