@@ -24,7 +24,7 @@ from vinespray.robot.kinematics import Gen3Sprayer
 FloatArray = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class TaskSpaceResult:
     """One control step of :meth:`TaskSpaceController.track`."""
 
