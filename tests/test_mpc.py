@@ -472,6 +472,30 @@ def test_warm_start_gives_the_same_solutions() -> None:
     assert sum(s.iterations for s in warm) < sum(s.iterations for s in cold)
 
 
+def test_warm_guess_shifts_and_keeps_the_horizon_end() -> None:
+    """Hand-worked: N = 10, x axis rows in blocks of 10 steps (a_Bx, a_Ax, p_Bx, ...)."""
+    from vinespray.mpc.active_set import ActiveSetResult, SolveStatus
+
+    mpc = TaskSpaceMPC(MPCConfig(horizon=10))
+    ax = mpc._axes[0]
+    assert ax.warm_guess() is None
+    i = np.intp
+    ax.warm = ActiveSetResult(
+        SolveStatus.OPTIMAL, 0,
+        active=np.array([0, 5, 9, 39], dtype=i), side=np.array([1, -1, 1, -1], dtype=i),
+        mu_active=np.ones(4),
+        saturated=np.array([20, 33], dtype=i), saturated_side=np.array([1, -1], dtype=i),
+        mu_saturated=np.ones(2), v=np.zeros(60),
+    )  # fmt: skip
+    guess = ax.warm_guess()
+    assert guess is not None
+    # step 0 leaves; 5 -> 4; the last steps 9 and 39 stay and also move one step earlier
+    got = sorted(zip(guess.active.tolist(), guess.side.tolist(), strict=True))
+    assert got == [(4, -1), (8, 1), (9, 1), (38, -1), (39, -1)]
+    assert guess.saturated.tolist() == [32]
+    assert guess.saturated_side.tolist() == [-1]
+
+
 def test_dense_gain_and_rollout_paths_agree() -> None:
     cfg = MPCConfig(horizon=40)
     dense = TaskSpaceMPC(cfg)

@@ -213,7 +213,10 @@ class _Axis:
         self.n_steps = n_steps
         self.gather = _axis_gather(channels, n_steps)  # its rows in ``out``
         self.gather_z = self.gather - 6  # its rows in ``out[6:]``
-        self.step_of = np.arange(3 * n) % n_steps  # the step of each row
+        # Per row: the same bound one step earlier (-1 at step 0), and whether it is the last step.
+        step = np.arange(3 * n) % n_steps
+        self.row_earlier = np.where(step > 0, np.arange(3 * n) - 1, -1).astype(np.intp)
+        self.row_at_last = step == n_steps - 1
         # Columns of theta_all = [x0 (6), y_ref.ravel() (2N)] making this axis' theta.
         ref_col = 0 if channels[0] != 2 else 1
         self.theta_cols = np.concatenate(
@@ -230,17 +233,18 @@ class _Axis:
         if prev is None:
             return None
         rows, sides = prev.active, prev.side
-        step = self.step_of[rows]
-        shifted = step != 0
-        active, side = rows[shifted] - 1, sides[shifted]
-        at_last = step == self.n_steps - 1
+        earlier = self.row_earlier[rows]
+        shifted = earlier >= 0
+        active, side = earlier[shifted], sides[shifted]
+        at_last = self.row_at_last[rows]
         if at_last.any():
             active = np.concatenate((active, rows[at_last]))
             side = np.concatenate((side, sides[at_last]))
         saturated, saturated_side = prev.saturated, prev.saturated_side
         if saturated.size:
-            keep = self.step_of[saturated] != 0
-            saturated, saturated_side = saturated[keep] - 1, saturated_side[keep]
+            earlier = self.row_earlier[saturated]
+            keep = earlier >= 0
+            saturated, saturated_side = earlier[keep], saturated_side[keep]
         return Guess(active, side, saturated, saturated_side)
 
 
