@@ -292,7 +292,7 @@ class DualActiveSet:
         return _Start(_EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy())
 
     def _start_violations(self, st: _Start) -> FloatArray:
-        viol = self.violation(st.v)
+        viol = np.maximum(self.lo - st.v, st.v - self.hi)
         if st.act.size:
             viol[st.act] = -math.inf
         if st.sat.size:

@@ -387,9 +387,11 @@ class TaskSpaceMPC:
         results: list[tuple[_Axis, ActiveSetResult]] = []
         status = SolveStatus.OPTIMAL
         iterations = 0
-        for ax in self._axes:
+        last = len(self._axes) - 1
+        for i, ax in enumerate(self._axes):
             rows = ax.gather
-            if viol[ax.gather_z].max() <= self.tol:
+            # (Some axis is violated: the last one when no other was.)
+            if (results or i < last) and viol[ax.gather_z].max() <= self.tol:
                 ax.warm = None
                 continue
             guess = ax.warm_guess() if warm_start else None
