@@ -3,8 +3,9 @@
 The sequence: the lawnmower reference of ``examples/rows/paper_row.yaml`` at 0.3 m/s, the MPC
 run in closed loop on its own nominal model (``x(k+1) = A x(k) + B u0``, 10 Hz) from rest, one
 solve per step, warm started as in operation. For each horizon it prints the median, p99 and max
-wall time of :meth:`TaskSpaceMPC.solve` over the sequence (repeated), the floor (one mat-vec of
-the unconstrained input gain), and for short horizons the same QPs solved by a cvxpy formulation
+wall time of :meth:`TaskSpaceMPC.solve` over the sequence (repeated), what the slowest 1 % of
+solves are (active-set size, share needing dual iterations), the floor (one mat-vec of the
+unconstrained input gain), and for short horizons the same QPs solved by a cvxpy formulation
 re-solved with Parameters (warm, Clarabel), side by side with the ratio.
 
 Usage: ``python benchmarks/bench_mpc.py [--quick] [--blas-threads K]``. BLAS threads default to
@@ -95,22 +96,26 @@ def reference_source(speed: float = 0.3):
     return window, float(times[-1]), "built-in lawnmower-like stand-in"
 
 
-def closed_loop(mpc: TaskSpaceMPC, window, steps: int) -> tuple[list, np.ndarray, np.ndarray]:
-    """Run the MPC in closed loop on its nominal model; the QPs (x0, y_ref), solve times [s]
-    and active-set sizes."""
+def closed_loop(
+    mpc: TaskSpaceMPC, window, steps: int
+) -> tuple[list, np.ndarray, np.ndarray, np.ndarray]:
+    """Run the MPC in closed loop on its nominal model; the QPs (x0, y_ref), solve times [s],
+    active-set sizes and dual active-set iterations."""
     cfg = mpc.cfg
     a, b, _ = system_matrices(cfg.dt)
     x = np.array([0.0, 0.0, 0.8, 0.0, 0.0, 0.0])
-    problems, times, active = [], np.empty(steps), np.empty(steps, dtype=int)
+    problems, times = [], np.empty(steps)
+    active, iterations = np.empty(steps, dtype=int), np.empty(steps, dtype=int)
     mpc.reset()
     for k in range(steps):
         y_ref = window(k * cfg.dt, cfg.horizon, cfg.dt)
         sol = mpc.solve(x, y_ref)
         times[k] = sol.solve_time_s
         active[k] = sol.n_active
+        iterations[k] = sol.iterations
         problems.append((x.copy(), y_ref, sol.u))
         x = a @ x + b @ sol.u[0]
-    return problems, times, active
+    return problems, times, active, iterations
 
 
 def replay(mpc: TaskSpaceMPC, problems: list, repeats: int) -> np.ndarray:
@@ -205,7 +210,8 @@ def main() -> int:
     print()
     head = (
         f"{'N':>4} {'build s':>8} {'median ms':>10} {'p99 ms':>8} {'max ms':>8} {'raw p99':>8} "
-        f"{'floor ms':>9} {'constr.':>8} {'cvxpy ms (max |du|)':>21} {'ratio':>7}"
+        f"{'floor ms':>9} {'constr.':>8} {'tail k/it':>10} {'cvxpy ms (max |du|)':>21} "
+        f"{'ratio':>7}"
     )
     print(head)
     print("-" * len(head))
@@ -214,9 +220,12 @@ def main() -> int:
         t = time.perf_counter()
         mpc = TaskSpaceMPC(cfg)
         build = time.perf_counter() - t
-        problems, _, active = closed_loop(mpc, window, steps)
+        problems, _, active, iters = closed_loop(mpc, window, steps)
         times = replay(mpc, problems, repeats)
-        med, p99, mx = ms(times.min(axis=0))  # each QP's best of the repeats
+        best = times.min(axis=0)  # each QP's best of the repeats
+        med, p99, mx = ms(best)
+        tail = best >= np.percentile(best, 99)
+        tail_info = f"{active[tail].mean():.1f}/{np.mean(iters[tail] > 0):.0%}"
         raw_p99 = ms(times.ravel())[1]
         floor = 1e3 * floor_time(mpc, problems, repeats)
         base = ratio = ""
@@ -230,7 +239,7 @@ def main() -> int:
         print(
             f"{n:>4} {build:>8.2f} {med:>10.4f} {p99:>8.4f} {mx:>8.3f} {raw_p99:>8.4f} "
             f"{floor:>9.4f} "
-            f"{np.mean(active > 0):>7.0%} {base:>21} {ratio:>7}"
+            f"{np.mean(active > 0):>7.0%} {tail_info:>10} {base:>21} {ratio:>7}"
         )
     print()
     print(
@@ -238,9 +247,10 @@ def main() -> int:
         "repeats (filters\nother processes' interruptions); raw p99: over all repeats; floor: one "
         "mat-vec of the unconstrained input gain\n(the issue's author measured 0.002 ms for N=40 "
         "on this machine type: scale by it to compare);\nconstr.: share of solves with an "
-        "active bound; cvxpy: the "
-        "sparse QP with Parameters, warm, Clarabel: median,\nin brackets the largest difference "
-        "of its u from ours [m/s^2]; ratio: cvxpy median / ours.\nTargets: N=40 median <= 0.05 "
+        "active bound; tail k/it: over the slowest 1 % of solves, the mean active-set\nsize and "
+        "the share that needed dual active-set iterations; cvxpy: the sparse QP with Parameters, "
+        "warm,\nClarabel: median, in brackets the largest difference of its u from ours [m/s^2]; "
+        "ratio: cvxpy median / ours.\nTargets: N=40 median <= 0.05 "
         "ms, p99 <= 0.25 ms, >= 50x; N=400 median <= 1.5 ms."
     )
     return 0
