@@ -123,3 +123,50 @@ def test_no_feedback_yet_holds_still(short_row: Row) -> None:
     _, ctl, _ = build(cfg, short_row)
     cmd = ctl.step(None, now=0.0)
     assert cmd.v_base == 0.0 and not cmd.qdot.any() and not cmd.pump
+
+
+def test_feedback_from_the_future_is_refused(short_row: Row) -> None:
+    cfg = RunConfig(sim=SimConfig(plant="kinematic"))
+    _, ctl, plant = build(cfg, short_row)
+    q, _, p, _ = plant.state()
+    ctl.step(Feedback(t=0.0, q=q, p_base=p), now=0.0)
+    cmd = ctl.step(Feedback(t=1e6, q=q, p_base=p), now=0.01)
+    assert cmd.status in (Status.STOPPING, Status.STOPPED)
+    assert "future" in cmd.reason
+    now = 0.01
+    for _ in range(30):  # later real messages are fresh again: not blocked by the future one
+        now += 0.01
+        cmd = ctl.step(Feedback(t=now, q=q, p_base=p), now=now)
+    assert "stale" not in cmd.reason
+
+
+def test_a_single_frozen_joint_is_detected(short_row: Row) -> None:
+    cfg = RunConfig(sim=SimConfig(plant="kinematic"))
+    _, ctl, plant = build(cfg, short_row)
+    dt = cfg.controller.control_dt
+    reasons = []
+    now = 0.0
+    frozen = None
+    for _ in range(600):
+        q, _, p, v = plant.state()
+        if now > 2.0:
+            frozen = q[1] if frozen is None else frozen
+            q = q.copy()
+            q[1] = frozen  # joint 2 encoder stops changing
+        cmd = ctl.step(Feedback(t=now, q=q, p_base=p, v_base=v), now=now)
+        reasons.append(cmd.reason)
+        plant.apply(cmd.v_base, cmd.qdot)
+        plant.advance(dt)
+        now += dt
+    assert any("joint 2 encoder frozen" in r for r in reasons)
+
+
+def test_base_limits_must_straddle_zero(short_row: Row) -> None:
+    import dataclasses
+
+    from vinespray.errors import ConfigError
+
+    cfg = RunConfig(sim=SimConfig(plant="kinematic"))
+    bad = cfg.replace(mpc=dataclasses.replace(cfg.mpc, u_min=(0.05, -1.5, -1.5)))
+    with pytest.raises(ConfigError, match=r"u_min\[0\]"):
+        build(bad, short_row)

@@ -25,7 +25,7 @@ import numpy as np
 from vinespray.controller.config import ControllerConfig
 from vinespray.controller.safety import FeedbackMonitor, ramp_toward_zero
 from vinespray.controller.types import Command, Feedback, FloatArray, Status
-from vinespray.errors import SolverError
+from vinespray.errors import ConfigError, SolverError
 from vinespray.row.model import Row
 
 log = logging.getLogger(__name__)
@@ -103,6 +103,16 @@ class SprayController:
         self._N = int(mpc_cfg.horizon)
         self._v_base_max = float(min(-mpc_cfg.x_min[3], mpc_cfg.x_max[3]))
         self._a_base_max = float(min(-mpc_cfg.u_min[0], mpc_cfg.u_max[0]))
+        # the command guard needs real, finite base limits around zero
+        for name, lo, hi in (
+            ("x_min[3]/x_max[3]", mpc_cfg.x_min[3], mpc_cfg.x_max[3]),
+            ("u_min[0]/u_max[0]", mpc_cfg.u_min[0], mpc_cfg.u_max[0]),
+        ):
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < 0.0 < hi):
+                raise ConfigError(
+                    f"mpc.{name} = {lo}/{hi}: the base's velocity and acceleration bounds must be "
+                    "finite, below and above zero"
+                )
         self._mount = np.asarray(mount_offset, dtype=float)
         self._p_sy_arm = float(canopy_y - self._mount[1])  # desired spray y, arm-base frame
         self._band = _BandLookup(row)
@@ -113,6 +123,7 @@ class SprayController:
         self._qdot_max = np.asarray(self.arm.qdot_max, dtype=float)
         self._neg_qdot_max = -self._qdot_max
         self._dt = self.config.control_dt
+        self._step_dt = self._dt
         self.info = StepInfo()
         # state
         self.status = Status.RUNNING
@@ -166,6 +177,7 @@ class SprayController:
         """
         dt = self._dt if self._last_now is None else max(now - self._last_now, 0.0)
         self._last_now = now
+        self._step_dt = dt  # [s] since the last command: the rate limits use the real step
         info = self.info
         info.mpc_solved = False
         previous_fresh = self._monitor.last_fresh
@@ -191,7 +203,7 @@ class SprayController:
         if self.status is Status.FINISHED:
             return self._stopping_command(now, dt)
 
-        self._tau += dt
+        self._tau += min(dt, 2.0 * self._dt)  # a late call does not skip the reference ahead
         if self._tau >= self._duration + self.config.tail:
             self.status, self.reason = Status.FINISHED, ""
             return self._stopping_command(now, dt)
@@ -239,7 +251,7 @@ class SprayController:
         self._next_mpc += self._T
         if self._next_mpc <= self._tau:
             self._next_mpc = self._tau + self._T
-        late = elapsed > self._T
+        late = elapsed > self._dt  # a solve must fit in one control period
         if ok and (not late or self._plan_x is None):  # late but nothing better to follow
             self._plan_tau, self._plan_x, self._plan_u = self._tau, sol.x.tolist(), sol.u.tolist()
             if late:
@@ -349,7 +361,7 @@ class SprayController:
             v_base = self._v_base_cmd if math.isfinite(self._v_base_cmd) else 0.0
             qdot = np.where(np.isfinite(self._qdot_cmd), self._qdot_cmd, 0.0)
             pump = False
-        dv = self._a_base_max * self._dt
+        dv = self._a_base_max * self._step_dt
         v_prev = self._v_base_cmd
         v_base = min(max(v_base, v_prev - dv, -self._v_base_max), v_prev + dv, self._v_base_max)
         qdot = np.minimum(np.maximum(qdot, self._neg_qdot_max), self._qdot_max)
@@ -360,14 +372,14 @@ class SprayController:
         )
 
     def _stopping_command(self, now: float, dt: float) -> Command:
-        step = max(dt, self._dt)
-        v_base = float(ramp_toward_zero(np.array(self._v_base_cmd), self._a_base_max * step))
-        qdot = ramp_toward_zero(self._qdot_cmd, self.config.safety.joint_accel_max * step)
+        v_base = float(ramp_toward_zero(np.array(self._v_base_cmd), self._a_base_max * dt))
+        qdot = ramp_toward_zero(self._qdot_cmd, self.config.safety.joint_accel_max * dt)
         self._v_task_cmd[:] = 0.0
-        if self.status is Status.STOPPING and v_base == 0.0 and not qdot.any():
+        cmd = self._finish_command(now, v_base, qdot, pump=False)
+        if self.status is Status.STOPPING and self._at_rest():
             self.status = Status.STOPPED
             log.info("stopped: %s", self.reason)
-        return self._finish_command(now, v_base, qdot, pump=False)
+        return cmd
 
     def _at_rest(self) -> bool:
         return self._v_base_cmd == 0.0 and not self._qdot_cmd.any()
@@ -377,7 +389,7 @@ class SprayController:
             log.warning("safe stop: %s", reason)
             self.status = Status.STOPPING
         if self.status is not Status.FINISHED:
-            self.reason = reason
+            self.reason = self._latched or reason  # a latched stop keeps saying why it holds
 
     def _set_degraded(self, reason: str) -> None:
         if self.status in (Status.RUNNING, Status.DEGRADED):

@@ -30,14 +30,14 @@ class SafetyConfig:
     resume_after: float = 0.5  # [s] of good feedback before a stopped controller resumes
 
     def __post_init__(self) -> None:
-        for name in ("feedback_timeout", "joint_accel_max", "odometry_jump"):
+        for name in ("feedback_timeout", "joint_accel_max", "odometry_jump", "frozen_encoder_qdot"):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, value, "must be > 0 and finite")
         require(
-            self.joint_limit_tolerance >= 0,
+            math.isfinite(self.joint_limit_tolerance) and 0 <= self.joint_limit_tolerance <= 0.5,
             "joint_limit_tolerance",
             self.joint_limit_tolerance,
-            "must be >= 0",
+            "expected 0 to 0.5 rad",
         )
         require(
             self.frozen_encoder_ticks >= 2,
@@ -46,18 +46,21 @@ class SafetyConfig:
             "must be >= 2",
         )
         require(
-            self.frozen_encoder_qdot > 0,
-            "frozen_encoder_qdot",
-            self.frozen_encoder_qdot,
-            "must be > 0",
-        )
-        require(
             self.mpc_fallback_steps >= 0,
             "mpc_fallback_steps",
             self.mpc_fallback_steps,
             "must be >= 0",
         )
-        require(self.resume_after >= 0, "resume_after", self.resume_after, "must be >= 0")
+        require(
+            math.isfinite(self.resume_after) and self.resume_after >= 0,
+            "resume_after",
+            self.resume_after,
+            "must be >= 0 and finite",
+        )
+
+
+#: [s] feedback stamped later than ``now`` by more than this is refused (clock mismatch)
+FUTURE_TOLERANCE = 1e-6
 
 
 class FeedbackMonitor:
@@ -78,7 +81,8 @@ class FeedbackMonitor:
         self._q_hi_list = self._q_hi.tolist()
         self._v_base_max = float(v_base_max)
         self.last_fresh: Feedback | None = None
-        self._same_q_ticks = 0
+        self._same_ticks = [0] * self._q_lo.size  # per joint: identical readings while commanded
+        self._frozen: tuple[int, float] | None = None  # (joint, reading) of a detected freeze
 
     def is_new(self, fb: Feedback | None) -> bool:
         """True if ``fb`` is newer than the last fresh feedback (late or repeated ones are not)."""
@@ -106,19 +110,42 @@ class FeedbackMonitor:
         if age > self.config.feedback_timeout:
             timeout = self.config.feedback_timeout
             return f"stale feedback: a measurement older than {timeout} s"
+        if age < -FUTURE_TOLERANCE:
+            return "feedback stamped in the future (clock mismatch?)"
         for j, (v, lo, hi) in enumerate(zip(q_list, self._q_lo_list, self._q_hi_list, strict=True)):
             if v < lo or v > hi:
                 return f"joint {j + 1} at {v:.4f} rad is outside its limits"
-        last = self.last_fresh
-        if last is not None:
-            moving = max(map(abs, qdot_commanded.tolist()))
-            if moving > self.config.frozen_encoder_qdot and q.tobytes() == last.q.tobytes():
-                self._same_q_ticks += 1
-                if self._same_q_ticks >= self.config.frozen_encoder_ticks:
-                    return f"joint encoders frozen for {self._same_q_ticks} readings while moving"
-            else:
-                self._same_q_ticks = 0
+        frozen = self._frozen_joint(q_list, qdot_commanded)
+        if frozen:
+            return frozen
         self.last_fresh = fb
+        return ""
+
+    def _frozen_joint(self, q_list: list[float], qdot_commanded: FloatArray) -> str:
+        """A reason if a joint's encoder reads the same while it is commanded to move; a detected
+        freeze holds until that joint's reading changes."""
+        if self._frozen is not None:
+            j, value = self._frozen
+            if q_list[j] == value:
+                return f"joint {j + 1} encoder frozen"
+            self._frozen = None
+        last = self.last_fresh
+        if last is None:
+            return ""
+        threshold = self.config.frozen_encoder_qdot
+        ticks = self.config.frozen_encoder_ticks
+        same = self._same_ticks
+        for j, (v, prev, qd) in enumerate(
+            zip(q_list, last.q.tolist(), qdot_commanded.tolist(), strict=True)
+        ):
+            if v == prev and abs(qd) > threshold:
+                same[j] += 1
+                if same[j] >= ticks:
+                    same[j] = 0
+                    self._frozen = (j, v)
+                    return f"joint {j + 1} encoder frozen"
+            else:
+                same[j] = 0
         return ""
 
     def odometry_jumped(self, fb: Feedback, previous: Feedback | None) -> bool:
