@@ -104,6 +104,7 @@ def test_run_writes_the_report(tmp_path: Path) -> None:
         "--plant",
         "kinematic",
         "--no-paper",
+        "--bag",
         "-q",
     )
     assert proc.returncode == 0, proc.stderr
@@ -117,6 +118,8 @@ def test_run_writes_the_report(tmp_path: Path) -> None:
         "tracking_optimal.png",
         "x_components.png",
         "orientation.png",
+        "run.bag",
+        "run.mcap",
         "solve_times.png",
         "dose.png",
     ):
@@ -136,3 +139,21 @@ def test_run_writes_the_report(tmp_path: Path) -> None:
         assert key in metrics
     assert set(metrics["tracking_mm"]["vs_optimal"]["rms"]) == {"total", "x", "y", "z"}
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp left over
+
+
+def test_out_never_replaces_a_users_directory(tmp_path: Path) -> None:
+    mine = tmp_path / "thesis"
+    mine.mkdir()
+    (mine / "chapter1.txt").write_text("precious", encoding="utf-8")
+    line = _one_line_error(
+        _run_cli("run", str(ROWS / "short_row.yaml"), "--out", str(mine), "--plant", "kinematic")
+    )
+    assert "not a vinespray output directory" in line
+    assert (mine / "chapter1.txt").read_text(encoding="utf-8") == "precious"
+
+
+def test_preset_of_the_wrong_type_is_a_config_error() -> None:
+    from vinespray.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="preset"):
+        config_from_mapping({"preset": [1]})

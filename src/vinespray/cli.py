@@ -79,12 +79,14 @@ def _load(args: argparse.Namespace) -> tuple[Row, RunConfig]:
 def cmd_run(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from vinespray.config import paper_config
+    from vinespray.config import paper_config, paper_reference
     from vinespray.feasibility import check_row
+    from vinespray.io_util import check_replaceable
     from vinespray.report.run_report import write_run_report
     from vinespray.sim.loop import simulate
 
     row, config = _load(args)
+    check_replaceable(args.out)  # before minutes of simulation, not after
     if args.plant:
         config = config.replace(sim=dataclasses.replace(config.sim, plant=args.plant))
     for warning in check_row(row, config):
@@ -101,6 +103,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 robot=config.robot,
                 nozzle=config.nozzle,
                 deposition=config.deposition,
+                reference=paper_reference(config.nozzle),
             )
             progress.label = "paper set-up (10 Hz)"
             paper_run = simulate(paper, row, progress=progress)
@@ -111,11 +114,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         args.out,
         paper_run=paper_run,
         title=f"vinespray run: {row.name or Path(args.row).stem}",
+        bags=args.bag,
     )
-    if args.bag:
-        from vinespray.report.bag import write_bags
-
-        write_bags(run, args.out)
     opt = metrics["tracking_mm"]["vs_optimal"]
     speed = metrics["base_speed_mps"]
     spray = metrics["spray"]
@@ -132,9 +132,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from vinespray.feasibility import check_row
+    from vinespray.io_util import check_replaceable
     from vinespray.report.compare import compare, sweep, write_comparison
 
     row, config = _load(args)
+    check_replaceable(args.out)
     for warning in check_row(row, config):
         log.warning("%s", warning)
     quiet = args.quiet or not sys.stderr.isatty()

@@ -126,7 +126,7 @@ def config_from_mapping(data: Any) -> RunConfig:
         raise ConfigError(f"expected a mapping of sections, got {type(data).__name__}")
     data = dict(data)
     preset = data.pop("preset", "default")
-    if preset not in PRESETS:
+    if not isinstance(preset, str) or preset not in PRESETS:
         raise ConfigError(f"preset = {preset!r}: expected one of {', '.join(PRESETS)}")
     base = to_mapping(PRESETS[preset]())
     for key, section in data.items():

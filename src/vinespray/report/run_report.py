@@ -156,8 +156,10 @@ def write_run_report(
     *,
     paper_run: SimRun | None = None,
     title: str = "vinespray run",
+    bags: bool = False,
 ) -> dict[str, Any]:
-    """Evaluate ``run`` and write its directory (replacing ``out_dir`` only once complete)."""
+    """Evaluate ``run`` and write its directory (replacing ``out_dir`` only once complete);
+    ``bags`` adds the run as a ROS 1 bag and MCAP (:func:`vinespray.report.bag.write_bags`)."""
     metrics, dep = evaluate(run)
     paper = run_metrics(paper_run) if paper_run is not None else None
     if paper is not None:
@@ -174,5 +176,9 @@ def write_run_report(
         (tmp / "report.md").write_text(
             _markdown(metrics, figures, paper=paper, title=title), encoding="utf-8"
         )
+        if bags:
+            from vinespray.report.bag import write_bags
+
+            write_bags(run, tmp)
     log.info("wrote %s", out_dir)
     return metrics
