@@ -9,7 +9,8 @@ status running or degraded), on the spray position measured as the controller se
 - ``vs_reference``: against the lawnmower reference.
 
 ``tallest_foliage_mean`` is the mean base speed while the spray frame is over foliage whose band
-height (upper - lower boundary) is in the tallest 20 % of the row's foliage length.
+top (upper boundary) is in the highest 20 % of the row's foliage length: where the vines are
+tallest (the paper: the base slows down most at the highest vines).
 """
 
 from __future__ import annotations
@@ -91,12 +92,13 @@ def tracking_errors(run: SimRun) -> tuple[FloatArray, FloatArray, BoolArray]:
 
 
 def tall_foliage_threshold(run: SimRun, *, share: float = TALLEST_SHARE) -> float:
-    """[m] band height above which foliage counts as the tallest ``share`` of the row."""
+    """[m] upper-boundary height above which foliage counts as the tallest ``share`` of the
+    row's length."""
     xs = np.concatenate(
         [np.linspace(s.start, s.end, max(int(s.length / 0.005), 2)) for s in run.row.segments]
     )
-    lower, upper = run.row.band(xs)
-    return float(np.quantile(upper - lower, 1.0 - share))
+    _, upper = run.row.band(xs)
+    return float(np.quantile(upper, 1.0 - share))
 
 
 def base_speed(run: SimRun) -> dict[str, float]:
@@ -108,7 +110,7 @@ def base_speed(run: SimRun) -> dict[str, float]:
     lower, upper = run.row.band(x)
     over = np.isfinite(lower)
     in_gap = ~over & (x > run.row.start) & (x < run.row.end)
-    height = np.where(over, upper - lower, 0.0)
+    height = np.where(over, upper, 0.0)
     tall = over & (height >= tall_foliage_threshold(run) - 1e-12)
 
     def mean(m: BoolArray) -> float:
@@ -125,28 +127,40 @@ def base_speed(run: SimRun) -> dict[str, float]:
 
 
 def limit_violations(run: SimRun) -> dict[str, int]:
-    """Samples where a command or the true joint state broke a limit (tolerance 1e-9)."""
+    """Samples where a command or the true joint state broke a limit or was not finite
+    (tolerance 1e-9); the base command is checked against its velocity and acceleration."""
     c = run.columns
     q = c["q"]
     qdot = c["qdot_cmd"]
+    v_cmd = c["v_base_cmd"]
     mpc = run.config.mpc
     v_max = min(-mpc.x_min[3], mpc.x_max[3])
+    a_max = min(-mpc.u_min[0], mpc.u_max[0])
     tol = 1e-9
+    with np.errstate(invalid="ignore"):
+        bad_q = ~np.isfinite(q) | (q < Q_MIN - tol) | (q > Q_MAX + tol)
+        bad_qdot = ~np.isfinite(qdot) | (np.abs(qdot) > QDOT_MAX + tol)
+        dv = np.abs(np.diff(v_cmd, prepend=0.0))
+        dt = np.diff(c["t"], prepend=c["t"][0] - run.config.controller.control_dt)
+        bad_v = ~np.isfinite(v_cmd) | (np.abs(v_cmd) > v_max + tol) | (dv > a_max * dt + tol)
     return {
-        "joint_position_violations": int(((q < Q_MIN - tol) | (q > Q_MAX + tol)).any(axis=1).sum()),
-        "joint_velocity_violations": int((np.abs(qdot) > QDOT_MAX + tol).any(axis=1).sum()),
-        "base_velocity_violations": int((np.abs(c["v_base_cmd"]) > v_max + tol).sum()),
+        "joint_position_violations": int(bad_q.any(axis=1).sum()),
+        "joint_velocity_violations": int(bad_qdot.any(axis=1).sum()),
+        "base_velocity_violations": int(bad_v.sum()),
     }
 
 
 def safety_summary(run: SimRun) -> dict[str, float]:
-    """How often the controller stopped or fell back, and the largest softened state bound."""
-    stops = sum(1 for _, status, _ in run.events if status == Status.STOPPING.value)
-    fallbacks = sum(
-        1
-        for _, status, reason in run.events
-        if status == Status.DEGRADED.value and reason.startswith("MPC")
-    )
+    """How often the controller began a safe stop or fell back on a previous MPC plan (counted
+    as changes into that state), and the largest softened state bound."""
+    stops = fallbacks = 0
+    was_stopping = was_fallback = False
+    for _, status, reason in run.events:
+        stopping = status == Status.STOPPING.value
+        fallback = status == Status.DEGRADED.value and reason.startswith("MPC")
+        stops += stopping and not was_stopping
+        fallbacks += fallback and not was_fallback
+        was_stopping, was_fallback = stopping, fallback
     slack = run.columns["mpc_slack"]
     slack = slack[np.isfinite(slack)]
     return {
