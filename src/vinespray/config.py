@@ -78,6 +78,14 @@ class RunConfig:
                 "nozzle)"
             )
 
+        steps = self.controller.control_dt / self.sim.physics_dt
+        if self.sim.plant == "physics" and abs(steps - round(steps)) > 1e-6:
+            raise ConfigError(
+                f"sim.physics_dt = {self.sim.physics_dt}: must divide the control period "
+                f"{self.controller.control_dt:g} s (controller.control_rate = "
+                f"{self.controller.control_rate:g} Hz) into whole physics steps"
+            )
+
     def replace(self, **sections: Any) -> RunConfig:
         """A copy with whole sections replaced."""
         return dataclasses.replace(self, **sections)

@@ -152,7 +152,12 @@ def simulate(
     latency_steps = round(sim.sensors.latency / dt)
     pending: deque[Command] = deque()
     events: list[tuple[float, str, str]] = []
-    stop_faults = [f for f in sim.faults if f.kind == "stop"]
+    # stop requests as [request time, resume time or None], each fired once when reached
+    stop_events = [
+        [f.start, f.start + f.duration if f.duration > 0 else None]
+        for f in sim.faults
+        if f.kind == "stop"
+    ]
     last_status = (ctl.status, ctl.reason)
     next_progress = 1.0
     zero = np.zeros(7)
@@ -160,11 +165,13 @@ def simulate(
     while True:
         t = plant.t
         q, _, p_base, v_base = plant.state()
-        for f in stop_faults:
-            if f.start <= t < f.start + dt:
+        for event in stop_events:
+            if event[0] is not None and t >= event[0]:
                 ctl.request_stop("stop requested (fault scenario)")
-            if f.duration > 0 and f.start + f.duration <= t < f.start + f.duration + dt:
+                event[0] = None
+            elif event[0] is None and event[1] is not None and t >= event[1]:
                 ctl.resume()
+                event[1] = None
         fb = sensors.read(t, q, p_base, v_base)
         push = faults.active("push", t)
         plant.push(push.magnitude if push else 0.0)
