@@ -6,10 +6,10 @@ Topic names are relative, so they resolve in the node's namespace and can be rem
 
 from __future__ import annotations
 
-from vinespray.sim.plants import ARM_JOINTS
+from vinespray.robot.model import JOINT_NAMES as _MODEL_JOINTS
 
 #: Arm joints in the order of the controller's ``q`` and of the velocity command (Kinova naming).
-JOINT_NAMES: tuple[str, ...] = ARM_JOINTS
+JOINT_NAMES: tuple[str, ...] = _MODEL_JOINTS
 
 # robot -> controller
 JOINT_STATES = "joint_states"  # sensor_msgs/JointState: arm encoders

@@ -15,10 +15,14 @@ import numpy as np
 
 from vinespray.controller.types import FloatArray
 from vinespray.robot import Gen3Sprayer
-from vinespray.robot.model import BASE_ACTUATOR, BASE_JOINT, VEHICLE_BODY
+from vinespray.robot.model import (
+    ACTUATOR_NAMES,
+    BASE_ACTUATOR,
+    BASE_JOINT,
+    JOINT_NAMES,
+    VEHICLE_BODY,
+)
 
-ARM_JOINTS = tuple(f"joint_{i}" for i in range(1, 8))
-ARM_ACTUATORS = tuple(f"joint_{i}_vel" for i in range(1, 8))
 VEHICLE_MASS = 150.0  # [kg] used by the kinematic plant to turn a push into an acceleration
 
 
@@ -100,11 +104,11 @@ class MujocoPlant:
         base = model.joint(BASE_JOINT)
         self._base_qpos = int(base.qposadr[0])
         self._base_dof = int(base.dofadr[0])
-        joints = [model.joint(name) for name in ARM_JOINTS]
+        joints = [model.joint(name) for name in JOINT_NAMES]
         self._arm_qpos = np.array([int(j.qposadr[0]) for j in joints])
         self._arm_dof = np.array([int(j.dofadr[0]) for j in joints])
         self._base_act = int(model.actuator(BASE_ACTUATOR).id)
-        self._arm_act = np.array([int(model.actuator(name).id) for name in ARM_ACTUATORS])
+        self._arm_act = np.array([int(model.actuator(name).id) for name in ACTUATOR_NAMES])
         self._vehicle = int(model.body(VEHICLE_BODY).id)
         self._has_act = model.na > 0
         data = self.data
