@@ -25,7 +25,6 @@ import dataclasses
 import itertools
 import json
 import logging
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,8 +40,7 @@ from vinespray.report.run_report import spray_deposit
 from vinespray.row.model import Row
 from vinespray.schema import from_mapping, require, to_mapping
 from vinespray.sim.config import SimConfig
-from vinespray.sim.loop import SimRun, build
-from vinespray.sim.sensors import FaultSchedule, Sensors
+from vinespray.sim.loop import SimRun, build, run_closed_loop
 from vinespray.spray import (
     Deposit,
     deposit,
@@ -158,8 +156,8 @@ def simulate_constant_speed(config: RunConfig, row: Row) -> tuple[SimRun, float]
     :func:`vinespray.sim.loop.simulate`, the reference path of ``config`` (the caller gives it a
     pattern the arm can follow at constant speed, e.g. :func:`constant_speed_config`), the base
     at the fastest constant speed at which the arm keeps up (:mod:`vinespray.spray.baselines`).
-    Returns the run (columns ``t``, ``p_base``, ``p_spray``, ``d_spray``, ``pump``) and the base
-    speed [m/s]."""
+    Returns the run (the full closed-loop columns of :func:`vinespray.sim.loop.run_closed_loop`)
+    and the base speed [m/s]."""
     arm, ctl0, plant = build(config, row)
     ref0, wait = waiting_reference(ctl0.reference, row)  # type: ignore[arg-type]
     mpc = config.mpc
@@ -184,48 +182,7 @@ def simulate_constant_speed(config: RunConfig, row: Row) -> tuple[SimRun, float]
         canopy_y=config.robot.canopy_y,
         config=config.controller,
     )
-    sim = config.sim
-    sensors = Sensors(sim.sensors, FaultSchedule(()), rng=np.random.default_rng(sim.seed))
-    dt = config.controller.control_dt
-    max_t = sim.max_duration or 3.0 * (ref.duration + config.controller.tail) + 30.0
-    rows: list[list[float]] = []
-    wall0 = time.perf_counter()
-    while True:
-        t = plant.t
-        q, _, p_base, v_base = plant.state()
-        cmd = ctl.step(sensors.read(t, q, p_base, v_base), now=t)
-        plant.apply(cmd.v_base, cmd.qdot)
-        pose = arm.spray_pose(q)
-        rows.append(
-            [
-                t,
-                p_base,
-                pose[0, 3] + mount[0] + p_base,
-                pose[1, 3] + mount[1],
-                pose[2, 3] + mount[2],
-                *pose[:3, 2].tolist(),
-                float(cmd.pump),
-            ]
-        )
-        if ctl.done or t >= max_t:
-            break
-        plant.advance(dt)
-    data = np.array(rows)
-    columns = {
-        "t": data[:, 0],
-        "p_base": data[:, 1],
-        "p_spray": data[:, 2:5],
-        "d_spray": data[:, 5:8],
-        "pump": data[:, 8],
-    }
-    run = SimRun(
-        config=config,
-        row=row,
-        reference=ref,
-        columns=columns,
-        wall_time_s=time.perf_counter() - wall0,
-        finished=ctl.done,
-    )
+    run = run_closed_loop(config, row, arm=arm, controller=ctl, plant=plant)
     return run, speed
 
 

@@ -141,6 +141,21 @@ def simulate(
     """Spray ``row`` in simulation; ``progress(fraction)`` is called about once per second of
     simulated time."""
     arm, ctl, plant = build(config, row)
+    return run_closed_loop(config, row, arm=arm, controller=ctl, plant=plant, progress=progress)
+
+
+def run_closed_loop(
+    config: RunConfig,
+    row: Row,
+    *,
+    arm: Gen3Sprayer,
+    controller: SprayController,
+    plant: Plant,
+    progress: Callable[[float], None] | None = None,
+) -> SimRun:
+    """The loop of :func:`simulate` on parts the caller built (e.g. a controller with another
+    planner in place of the MPC, as the constant-speed baseline does)."""
+    ctl = controller
     ref: LawnmowerReference = ctl.reference  # type: ignore[assignment]
     sim = config.sim
     dt = config.controller.control_dt
