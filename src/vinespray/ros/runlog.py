@@ -26,7 +26,7 @@ from vinespray.report.metrics import run_metrics, summary_stats
 from vinespray.report.trajectory import write_trajectory_csv
 from vinespray.robot import Gen3Sprayer
 from vinespray.row.model import Row
-from vinespray.sim.loop import LAYOUT, STATUS_CODES, SimRun
+from vinespray.sim.loop import LAYOUT, SimRun, fill_after_run, step_row
 from vinespray.sim.recorder import Recorder
 
 log = logging.getLogger(__name__)
@@ -58,7 +58,6 @@ class RunLog:
         self._timing = Recorder(TIMING, capacity=capacity)
         self.events: list[tuple[float, str, str]] = []
         self._last_status: tuple[str, str] | None = None
-        self._mount = arm.mount_offset
         self._wall0 = time.perf_counter()
         #: [s] whole second of the first step's ROS time; the log's times are relative to it
         #: (0 on sim time; on wall time it keeps the CSV's 9 digits for the fraction)
@@ -84,52 +83,18 @@ class RunLog:
         if self.t0 is None:
             self.t0 = float(math.floor(now))
         now -= self.t0
-        ctl, info = self.ctl, self.ctl.info
-        mount = self._mount
-        nan = math.nan
+        # the robot's state as the controller received it (p_spray etc. filled in by run())
         if fb is not None:
             q, p_base, v_base = fb.q.tolist(), fb.p_base, fb.v_base
-            p_arm, d_spray = self.arm.spray_point_direction(fb.q)
-            p_spray = [p_arm[0] + mount[0] + p_base, p_arm[1] + mount[1], p_arm[2] + mount[2]]
         else:
-            q, p_base, v_base = [nan] * 7, nan, nan
-            p_spray = d_spray = [nan, nan, nan]
-        values: dict[str, float | list[float]] = {
-            "t": now,
-            "tau": ctl.tau,
-            "p_base": p_base,
-            "v_base": v_base,
-            "p_base_meas": p_base,
-            "q": q,
-            "v_base_cmd": cmd.v_base,
-            "qdot_cmd": cmd.qdot.tolist(),
-            "pump": float(cmd.pump),
-            "status": float(STATUS_CODES[cmd.status]),
-            "p_spray": p_spray,
-            "d_spray": d_spray,
-            "p_spray_meas": info.p_world_spray.tolist(),
-            "roll": info.roll,
-            "p_star": info.p_star.tolist(),
-            "p_base_plan": info.p_base_plan,
-            "p_arm_x_plan": info.p_arm_x_plan,
-            "mpc_solved": float(info.mpc_solved),
-            "mpc_ms": 1e3 * info.mpc_time_s if info.mpc_solved else nan,
-            "mpc_slack": info.mpc_slack,
-            "tsc_ms": 1e3 * info.tsc_time_s,
-            "manipulability": info.manipulability,
-        }  # y_ref and ref_pump are filled in from tau by run()
-        row: list[float] = []
-        for name, width in LAYOUT.items():
-            value = values.get(name, nan)
-            if width == 1:
-                row.append(value)  # type: ignore[arg-type]
-            else:
-                row += value if isinstance(value, list) else [nan] * width
-        self._rec.append(row)
+            q, p_base, v_base = [math.nan] * 7, math.nan, math.nan
+        self._rec.append(
+            step_row(now, self.ctl, cmd, q=q, p_base=p_base, v_base=v_base, p_base_meas=p_base)
+        )
         self._timing.append(
             [
                 now,
-                fb.t - self.t0 if fb is not None else nan,
+                fb.t - self.t0 if fb is not None else math.nan,
                 float(fb_new),
                 float(extrapolated),
                 step_ms,
@@ -157,9 +122,7 @@ class RunLog:
 
     def _columns(self) -> dict[str, FloatArray]:
         columns = self._rec.columns()
-        tau = columns["tau"]
-        columns["y_ref"][:] = self.reference.position(tau)
-        columns["ref_pump"][:] = self.reference.pump(tau)
+        fill_after_run(columns, arm=self.arm, reference=self.reference)
         return columns
 
     def timing(self) -> dict[str, Any]:

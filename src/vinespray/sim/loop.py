@@ -83,17 +83,74 @@ class SimRun:
         return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
 
 
-def _true_spray_pose(arm: Gen3Sprayer, columns: dict[str, FloatArray]) -> None:
-    """Fill ``p_spray`` and ``d_spray`` (world) from the logged true ``q`` and ``p_base``: the
-    evaluation's ground truth, computed after the run rather than in the control loop."""
+def step_row(
+    t: float,
+    ctl: SprayController,
+    cmd: Command,
+    *,
+    q: list[float],
+    p_base: float,
+    v_base: float,
+    p_base_meas: float,
+) -> list[float]:
+    """One :data:`LAYOUT` row for the step at ``t`` [s]: the robot's state (``q`` (7), base
+    position and speed), the command and the controller's diagnostics. ``ref_pump``,
+    ``p_spray``, ``d_spray`` and ``y_ref`` are left 0 for :func:`fill_after_run`."""
+    info = ctl.info
+    p_meas = info.p_world_spray
+    return [
+        t,
+        ctl.tau,
+        p_base,
+        v_base,
+        p_base_meas,
+        *q,
+        cmd.v_base,
+        *cmd.qdot.tolist(),
+        float(cmd.pump),
+        0.0,  # ref_pump
+        float(STATUS_CODES[cmd.status]),
+        0.0,  # p_spray (3) and d_spray (3)
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        p_meas[0],
+        p_meas[1],
+        p_meas[2],
+        info.roll,
+        info.p_star[0],
+        info.p_star[1],
+        0.0,  # y_ref (2)
+        0.0,
+        info.p_base_plan,
+        info.p_arm_x_plan,
+        float(info.mpc_solved),
+        1e3 * info.mpc_time_s if info.mpc_solved else math.nan,
+        info.mpc_slack,
+        1e3 * info.tsc_time_s,
+        info.manipulability,
+    ]
+
+
+def fill_after_run(
+    columns: dict[str, FloatArray], *, arm: Gen3Sprayer, reference: LawnmowerReference
+) -> None:
+    """Fill the columns derived after a run, off the control loop: the spray frame's world pose
+    ``p_spray``/``d_spray`` from the logged ``q`` and ``p_base`` (NaN where they are not finite),
+    and the reference ``y_ref``/``ref_pump`` at the logged ``tau``."""
     p_world, d_world = columns["p_spray"], columns["d_spray"]
-    mount = arm.mount_offset
+    finite = np.isfinite(columns["q"]).all(axis=1) & np.isfinite(columns["p_base"])
     for i, q in enumerate(columns["q"]):
-        p_arm, d_arm = arm.spray_point_direction(q)
-        p_world[i] = p_arm
-        d_world[i] = d_arm
-    p_world += mount
+        if finite[i]:
+            p_world[i], d_world[i] = arm.spray_point_direction(q)
+    p_world += arm.mount_offset
     p_world[:, 0] += columns["p_base"]
+    p_world[~finite] = math.nan
+    d_world[~finite] = math.nan
+    columns["y_ref"][:] = reference.position(columns["tau"])
+    columns["ref_pump"][:] = reference.pump(columns["tau"])
 
 
 def build(config: RunConfig, row: Row) -> tuple[Gen3Sprayer, SprayController, Plant]:
@@ -200,43 +257,16 @@ def run_closed_loop(
         if (cmd.status, cmd.reason) != last_status:
             last_status = (cmd.status, cmd.reason)
             events.append((t, cmd.status.value, cmd.reason))
-        info = ctl.info
-        p_meas = info.p_world_spray
         rec.append(
-            [
+            step_row(
                 t,
-                ctl.tau,
-                p_base,
-                v_base,
-                fb.p_base if fb is not None else math.nan,
-                *q.tolist(),
-                cmd.v_base,
-                *cmd.qdot.tolist(),
-                float(cmd.pump),
-                0.0,  # ref_pump, below
-                float(STATUS_CODES[cmd.status]),
-                0.0,  # p_spray (3) and d_spray (3), from q and p_base below
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                0.0,
-                p_meas[0],
-                p_meas[1],
-                p_meas[2],
-                info.roll,
-                info.p_star[0],
-                info.p_star[1],
-                0.0,  # y_ref, below
-                0.0,
-                info.p_base_plan,
-                info.p_arm_x_plan,
-                float(info.mpc_solved),
-                1e3 * info.mpc_time_s if info.mpc_solved else math.nan,
-                info.mpc_slack,
-                1e3 * info.tsc_time_s,
-                info.manipulability,
-            ]
+                ctl,
+                cmd,
+                q=q.tolist(),
+                p_base=p_base,
+                v_base=v_base,
+                p_base_meas=fb.p_base if fb is not None else math.nan,
+            )
         )
         if ctl.done or t >= max_t:
             break
@@ -246,9 +276,7 @@ def run_closed_loop(
             progress(min(ctl.tau / horizon, 1.0))
     wall = time.perf_counter() - wall0
     columns = rec.columns()
-    _true_spray_pose(arm, columns)
-    columns["y_ref"][:] = ref.position(columns["tau"])
-    columns["ref_pump"][:] = ref.pump(columns["tau"])
+    fill_after_run(columns, arm=arm, reference=ref)
     if not ctl.done:
         log.warning(
             "run stopped at the time limit %.1f s (status %s: %s)",
