@@ -118,3 +118,19 @@ def test_fuzzed_configs_raise_only_config_error(data: dict[str, object]) -> None
         assert str(exc)
     else:
         assert isinstance(cfg, RunConfig)
+
+
+def test_reference_defaults_follow_the_configured_nozzle() -> None:
+    from vinespray.config import default_reference, paper_reference
+    from vinespray.spray.nozzle import NozzleConfig
+
+    wide = NozzleConfig(spray_angle_deg=80.0)
+    cfg = config_from_mapping({"nozzle": {"spray_angle_deg": 80.0}})
+    assert cfg.reference == default_reference(wide)
+    assert cfg.reference != RunConfig().reference
+    # a field given explicitly wins over the derived one
+    cfg = config_from_mapping({"nozzle": {"spray_angle_deg": 80.0}, "reference": {"speed": 0.2}})
+    assert cfg.reference.speed == 0.2
+    assert cfg.reference.spray_width == default_reference(wide).spray_width
+    paper = config_from_mapping({"preset": "paper", "nozzle": {"spray_angle_deg": 80.0}})
+    assert paper.reference == paper_reference(wide)

@@ -104,6 +104,8 @@ def paper_config() -> RunConfig:
 
 
 PRESETS = {"default": RunConfig, "paper": paper_config}
+#: how each preset derives its reference from the nozzle
+_REFERENCE_FOR = {"default": default_reference, "paper": paper_reference}
 
 
 def load_config(path: str | Path) -> RunConfig:
@@ -142,6 +144,12 @@ def config_from_mapping(data: Any) -> RunConfig:
             base[key] = _merge(base[key], section)
         else:
             base[key] = section
+    if isinstance(data.get("nozzle"), dict):
+        # the reference's defaults follow the configured nozzle, not the default one
+        nozzle = from_mapping(NozzleConfig, base["nozzle"], path="nozzle")
+        derived = to_mapping(_REFERENCE_FOR[preset](nozzle))
+        given = data.get("reference")
+        base["reference"] = _merge(derived, given) if isinstance(given, dict) else given or derived
     return from_mapping(RunConfig, base)
 
 
