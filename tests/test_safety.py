@@ -170,3 +170,41 @@ def test_base_limits_must_straddle_zero(short_row: Row) -> None:
     bad = cfg.replace(mpc=dataclasses.replace(cfg.mpc, u_min=(0.05, -1.5, -1.5)))
     with pytest.raises(ConfigError, match=r"u_min\[0\]"):
         build(bad, short_row)
+
+
+class _SlowMPC:
+    """The run's MPC with every solve made to take ``delay`` [s] of wall time."""
+
+    def __init__(self, mpc: object, delay: float) -> None:
+        self._mpc, self._delay, self.cfg = mpc, delay, mpc.cfg  # type: ignore[attr-defined]
+
+    def solve(self, x0: np.ndarray, y_ref: np.ndarray) -> object:
+        import time
+
+        time.sleep(self._delay)
+        return self._mpc.solve(x0, y_ref)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("real_time", [True, False])
+def test_a_late_mpc_solve_degrades_only_under_real_time_deadlines(
+    short_row: Row, real_time: bool
+) -> None:
+    cfg = RunConfig(sim=SimConfig(plant="kinematic", real_time_deadlines=real_time))
+    _, ctl, plant = build(cfg, short_row)
+    assert ctl.real_time is real_time
+    ctl.mpc = _SlowMPC(ctl.mpc, delay=2.0 * cfg.controller.control_dt)
+    dt = cfg.controller.control_dt
+    statuses, now = [], 0.0
+    for _ in range(40):  # 0.4 s: the first plan (late but the only one) and three late re-plans
+        q, _, p, v = plant.state()
+        cmd = ctl.step(Feedback(t=now, q=q, p_base=p, v_base=v), now=now)
+        statuses.append((cmd.status, cmd.reason))
+        plant.apply(cmd.v_base, cmd.qdot)
+        plant.advance(dt)
+        now += dt
+    degraded = [r for s, r in statuses if s is Status.DEGRADED]
+    if real_time:
+        assert degraded and all("MPC took longer than its step" in r for r in degraded)
+        assert statuses[-1][0] is Status.DEGRADED  # following the previous plan, not stopped
+    else:
+        assert not degraded and all(s is Status.RUNNING for s, _ in statuses)

@@ -79,6 +79,11 @@ class SprayController:
     :class:`~vinespray.mpc.TaskSpaceMPC`), ``tsc`` (a
     :class:`~vinespray.control.TaskSpaceController`), the arm-base offset on the vehicle
     ``mount_offset`` [m] (3,) and the canopy plane's world ``canopy_y`` [m].
+
+    ``real_time``: an MPC solve that takes longer than one control period (wall clock) is late,
+    and its plan is not used (the previous plan is followed, see ``SafetyConfig``). On a robot
+    that is what happens; a simulator, whose time waits for the solver, passes ``False`` so that
+    a run does not depend on how busy the machine is.
     """
 
     def __init__(
@@ -91,8 +96,10 @@ class SprayController:
         mount_offset: tuple[float, float, float],
         canopy_y: float,
         config: ControllerConfig | None = None,
+        real_time: bool = True,
     ) -> None:
         self.config = config or ControllerConfig()
+        self.real_time = bool(real_time)
         self.reference = reference
         self.row = row
         self.mpc = mpc
@@ -251,7 +258,7 @@ class SprayController:
         self._next_mpc += self._T
         if self._next_mpc <= self._tau:
             self._next_mpc = self._tau + self._T
-        late = elapsed > self._dt  # a solve must fit in one control period
+        late = self.real_time and elapsed > self._dt  # a solve must fit in one control period
         if ok and (not late or self._plan_x is None):  # late but nothing better to follow
             self._plan_tau, self._plan_x, self._plan_u = self._tau, sol.x.tolist(), sol.u.tolist()
             if late:

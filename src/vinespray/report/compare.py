@@ -181,6 +181,7 @@ def simulate_constant_speed(config: RunConfig, row: Row) -> tuple[SimRun, float]
         mount_offset=(float(mount[0]), float(mount[1]), float(mount[2])),
         canopy_y=config.robot.canopy_y,
         config=config.controller,
+        real_time=config.sim.real_time_deadlines,
     )
     run = run_closed_loop(config, row, arm=arm, controller=ctl, plant=plant)
     return run, speed

@@ -70,6 +70,10 @@ class SimConfig:
     lead_in: float = 0.3  # [m] the spray frame starts this far before the first segment
     seed: int = 0  # seeds every random number (sensor noise)
     max_duration: float = 0.0  # [s] give up after this sim time (0 = 3x the reference)
+    #: hold the controller to wall-clock deadlines as on the robot (an MPC solve longer than one
+    #: control period is late and its plan dropped); off: simulated time waits for the solver,
+    #: so a run's result does not depend on the machine's load
+    real_time_deadlines: bool = False
     sensors: SensorConfig = field(default_factory=SensorConfig)
     faults: tuple[FaultConfig, ...] = ()
 

@@ -173,6 +173,7 @@ def build(config: RunConfig, row: Row) -> tuple[Gen3Sprayer, SprayController, Pl
         mount_offset=tuple(float(v) for v in mount),  # type: ignore[arg-type]
         canopy_y=config.robot.canopy_y,
         config=config.controller,
+        real_time=config.sim.real_time_deadlines,
     )
     sim = config.sim
     plant: Plant
