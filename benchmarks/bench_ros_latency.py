@@ -34,7 +34,7 @@ from vinespray.row.io import load_row
 from vinespray.sim.loop import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-ROW = ROOT / "examples" / "rows" / "short_row.yaml"
+ROW = ROOT / "tests" / "data" / "short_row.yaml"
 
 
 def _stats(values: np.ndarray) -> tuple[float, float, float]:

@@ -13,11 +13,13 @@ from vinespray.sim.config import SimConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ROOT / "examples" / "rows"
+#: the test suite's own rows (small, fast fixtures; not examples for users)
+DATA = ROOT / "tests" / "data"
 
 
 @pytest.fixture(scope="session")
 def short_row() -> Row:
-    return load_row(ROWS / "short_row.yaml")
+    return load_row(DATA / "short_row.yaml")
 
 
 @pytest.fixture(scope="session")

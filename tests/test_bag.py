@@ -25,7 +25,7 @@ from rosbags.rosbag1 import Reader as Ros1Reader  # noqa: E402
 from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-SHORT_ROW = ROOT / "examples" / "rows" / "short_row.yaml"
+SHORT_ROW = ROOT / "tests" / "data" / "short_row.yaml"
 DEBIAN_PYTHON = Path("/usr/bin/python3")
 PER_STEP = (
     "/joint_states",

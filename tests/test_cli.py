@@ -14,6 +14,7 @@ from vinespray.cli import main
 from vinespray.config import RunConfig, config_from_mapping
 
 ROWS = Path(__file__).resolve().parents[1] / "examples" / "rows"
+SHORT_ROW = Path(__file__).resolve().with_name("data") / "short_row.yaml"
 
 
 def _run_cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -73,7 +74,7 @@ def test_bad_config_is_one_line_exit_2(tmp_path: Path) -> None:
     line = _one_line_error(
         _run_cli(
             "run",
-            str(ROWS / "short_row.yaml"),
+            str(SHORT_ROW),
             "--out",
             str(tmp_path / "out"),
             "--config",
@@ -98,7 +99,7 @@ def test_run_writes_the_report(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = _run_cli(
         "run",
-        str(ROWS / "short_row.yaml"),
+        str(SHORT_ROW),
         "--out",
         str(out),
         "--plant",
@@ -146,7 +147,7 @@ def test_out_never_replaces_a_users_directory(tmp_path: Path) -> None:
     mine.mkdir()
     (mine / "chapter1.txt").write_text("precious", encoding="utf-8")
     line = _one_line_error(
-        _run_cli("run", str(ROWS / "short_row.yaml"), "--out", str(mine), "--plant", "kinematic")
+        _run_cli("run", str(SHORT_ROW), "--out", str(mine), "--plant", "kinematic")
     )
     assert "not a vinespray output directory" in line
     assert (mine / "chapter1.txt").read_text(encoding="utf-8") == "precious"

@@ -22,6 +22,7 @@ from vinespray.report.compare import (
 from vinespray.row import Row, load_row
 
 ROWS = Path(__file__).resolve().parents[1] / "examples" / "rows"
+SHORT_ROW = Path(__file__).resolve().with_name("data") / "short_row.yaml"
 
 
 @pytest.fixture(scope="module")
@@ -72,7 +73,7 @@ def test_outputs_are_written_whole(short_comparison: Comparison, tmp_path: Path)
 
 def test_cli_compare_writes_the_directory(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     out = tmp_path / "cli"
-    code = main(["compare", str(ROWS / "short_row.yaml"), "--out", str(out), "--plant",
+    code = main(["compare", str(SHORT_ROW), "--out", str(out), "--plant",
                  "kinematic", "-q"])  # fmt: skip
     assert code == 0
     printed = capsys.readouterr().out

@@ -18,7 +18,7 @@ from vinespray.sim.config import SimConfig
 from vinespray.sim.loop import build
 
 _CFG = RunConfig(sim=SimConfig(plant="kinematic"))
-_ROW = load_row(Path(__file__).resolve().parents[1] / "examples" / "rows" / "short_row.yaml")
+_ROW = load_row(Path(__file__).resolve().with_name("data") / "short_row.yaml")
 
 _event = st.one_of(
     st.tuples(st.just("good"), st.floats(-0.3, 0.3), st.floats(-0.05, 0.05)),

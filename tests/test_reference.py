@@ -17,6 +17,7 @@ from vinespray.reference.pattern import offset_band, stroke_positions
 from vinespray.row import Row, load_row, make_segment
 
 ROWS = Path(__file__).resolve().parents[1] / "examples" / "rows"
+SHORT_ROW = Path(__file__).resolve().with_name("data") / "short_row.yaml"
 
 
 def one_segment_row(x, lower, upper) -> Row:
@@ -70,7 +71,7 @@ def test_config_defaults_and_validation():
 
 
 def test_keyword_options_override_config():
-    row = load_row(ROWS / "short_row.yaml")
+    row = load_row(SHORT_ROW)
     base = ReferenceConfig(spray_width=0.2, height_offset=0.05, speed=0.5)
     ref = lawnmower(row, config=base, speed=0.25)
     assert ref.config == ReferenceConfig(spray_width=0.2, height_offset=0.05, speed=0.25)
@@ -142,7 +143,7 @@ def test_strokes_cover_each_segment_within_spray_width(row_file, spray_width):
 # ---------------------------------------------------------------------- inside the band, gaps
 
 
-@pytest.mark.parametrize("row_file", ["paper_row.yaml", "long_row_50m.yaml", "short_row.yaml"])
+@pytest.mark.parametrize("row_file", ["paper_row.yaml", "long_row_50m.yaml", "demo_row.yaml"])
 def test_pump_on_points_stay_in_the_offset_band(row_file):
     row = load_row(ROWS / row_file)
     h = 0.1
@@ -230,7 +231,7 @@ def test_positions_at_vertex_times_are_the_vertices():
 
 
 def test_shapes_and_hold_outside_the_duration():
-    ref = lawnmower(load_row(ROWS / "short_row.yaml"))
+    ref = lawnmower(load_row(SHORT_ROW))
     assert ref.position(1.0).shape == (2,)
     assert ref.velocity(1.0).shape == (2,)
     assert ref.position(np.linspace(0, 1, 7)).shape == (7, 2)
@@ -248,7 +249,7 @@ def test_shapes_and_hold_outside_the_duration():
 
 
 def test_window_is_positions_ahead_and_holds_at_the_ends():
-    ref = lawnmower(load_row(ROWS / "short_row.yaml"))
+    ref = lawnmower(load_row(SHORT_ROW))
     w = ref.window(1.0, 40, 0.1)
     assert w.shape == (40, 2)
     np.testing.assert_allclose(w, ref.position(1.0 + 0.1 * np.arange(1, 41)))

@@ -47,7 +47,7 @@ except ImportError as exc:
 pytestmark = [pytest.mark.ros, pytest.mark.skipif(not ROS, reason=WHY)]
 
 ROOT = Path(__file__).resolve().parents[1]
-SHORT_ROW = ROOT / "examples" / "rows" / "short_row.yaml"
+SHORT_ROW = ROOT / "tests" / "data" / "short_row.yaml"
 JOINTS = [f"joint_{i}" for i in range(1, 8)]
 WAIT = 150.0  # [s] wall-time guard for a whole run (a hung test fails instead of blocking)
 

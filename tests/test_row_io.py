@@ -87,7 +87,7 @@ def test_paper_row_csv_is_the_same_row():
 
 
 def test_short_and_long_rows():
-    short = load_row(ROWS / "short_row.yaml")
+    short = load_row(Path(__file__).resolve().with_name("data") / "short_row.yaml")
     assert 1 <= len(short.segments) <= 2 and 2.0 <= short.length <= 3.0
     long = load_row(ROWS / "long_row_50m.yaml")
     assert long.end == 50.0 and long.length > 49.0 and len(long.segments) >= 10
@@ -343,7 +343,7 @@ def test_saved_yaml_is_readable_by_plain_pyyaml(tmp_path):
 
 
 def test_save_problems_leave_existing_files_alone(tmp_path):
-    row = load_row(ROWS / "short_row.yaml")
+    row = load_row(Path(__file__).resolve().with_name("data") / "short_row.yaml")
     with pytest.raises(RowError, match="unknown row file type"):
         save_row(row, tmp_path / "r.json")
     assert not list(tmp_path.iterdir())

@@ -126,6 +126,28 @@ def test_position_bounds_formula(arm):
     np.testing.assert_allclose(velocity.clip(box.copy())[1, 0], 0.5 * arm.qdot_max[0])
 
 
+@given(
+    st.lists(
+        st.floats(-4.0, 4.0) | st.sampled_from([-2.19, 2.19, -2.5, 2.5]), min_size=7, max_size=7
+    ),
+    st.sampled_from([0.001, 0.01, 0.1]),
+)
+@settings(max_examples=200, deadline=None)
+def test_cached_bounds_equal_the_array_bounds(q, dt):
+    from vinespray.control.limits import BoundsCache, combine
+
+    arm_ = Gen3Sprayer()
+    position = PositionLimit(arm_.q_min, arm_.q_max, margin=0.05)
+    velocity = VelocityLimit(arm_.qdot_max, fraction=0.8)
+    box = combine(position, velocity, np.array(q), dt, np.empty((2, 7)))
+    cache = BoundsCache(position, velocity)
+    cache.bounds(np.zeros(7), [0.0] * 7, 0.5)  # a period of its own first: the cache follows dt
+    lower, upper = cache.bounds(np.array(q), q, dt)
+    np.testing.assert_allclose(lower, box[0], rtol=1e-15, atol=1e-12)
+    np.testing.assert_allclose(upper, box[1], rtol=1e-15, atol=1e-12)
+    assert all(lo <= hi for lo, hi in zip(lower, upper, strict=True))
+
+
 def test_joint_never_runs_into_its_limit(arm):
     # keep rolling the spray frame about its axis: the wrist winds up until joints meet their
     # ranges (joint 4 at -2.57 rad, the continuous joints at their +-2 pi software range)

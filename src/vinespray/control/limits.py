@@ -9,6 +9,9 @@ joint found inside its margin is driven back out at no more than its speed limit
 
 from __future__ import annotations
 
+import math
+import operator
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -69,3 +72,36 @@ def combine(
     they would ask for more than the speed limit (a joint inside its margin) the speed limit wins.
     """
     return velocity.clip(position.bounds(q, dt, out))
+
+
+class BoundsCache:
+    """:func:`combine` for the control loop, as lists of 7 floats: where every joint is further
+    from its margin than its speed limit covers in ``dt`` (nearly always), the bounds are the
+    velocity box, returned without computing; elsewhere :func:`combine`."""
+
+    def __init__(self, position: PositionLimit, velocity: VelocityLimit) -> None:
+        self.position = position
+        self.velocity = velocity
+        self._lower = velocity.lower.tolist()
+        self._upper = velocity.upper.tolist()
+        self._box = np.empty((2, position.q_min.size))
+        self._dt = math.nan
+        self._safe_low: list[float] = []
+        self._safe_high: list[float] = []
+
+    def bounds(
+        self, q: FloatArray, q_list: list[float], dt: float
+    ) -> tuple[list[float], list[float]]:
+        """``(lower, upper)`` [rad/s] at ``q`` (7,) [rad] (``q_list`` the same as a list) for a
+        period ``dt`` [s]. The lists are shared: do not modify them."""
+        if dt != self._dt:
+            # inside (safe_low, safe_high) the position bounds are wider than the speed limits
+            self._safe_low = (self.position._lowest - self.velocity.lower * dt).tolist()
+            self._safe_high = (self.position._highest - self.velocity.upper * dt).tolist()
+            self._dt = dt
+        if all(map(operator.lt, self._safe_low, q_list)) and all(
+            map(operator.lt, q_list, self._safe_high)
+        ):
+            return self._lower, self._upper
+        box = combine(self.position, self.velocity, q, dt, self._box)
+        return box[0].tolist(), box[1].tolist()

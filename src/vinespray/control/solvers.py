@@ -43,6 +43,8 @@ from numpy.typing import NDArray
 from vinespray.errors import SolverError
 
 FloatArray = NDArray[np.float64]
+#: joint velocity bounds (7,) [rad/s]: an array or, cheaper on the hot path, a list of floats
+Bounds = FloatArray | list[float]
 log = logging.getLogger(__name__)
 
 TRACKED = "tracked"
@@ -77,12 +79,12 @@ class QPSolver(Protocol):
     info: SolveInfo
 
     def solve(
-        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
+        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: Bounds, ub: Bounds
     ) -> FloatArray: ...
 
 
 def problem_data(
-    jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray, w_p: float
+    jac: FloatArray, v: FloatArray, d: FloatArray, lb: Bounds, ub: Bounds, w_p: float
 ) -> dict[str, Any]:
     """Copies of one QP's data, kept by :class:`SolverError` for inspection."""
     return {
@@ -187,7 +189,7 @@ class ActiveSetSolver:
         self._m = np.empty((4, 4))
 
     def solve(
-        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
+        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: Bounds, ub: Bounds
     ) -> FloatArray:
         """(7,) joint velocities [rad/s] for ``J`` (4, 7), ``v`` (4,), ``d`` (7,), bounds (7,)."""
         info = self.info
@@ -211,8 +213,8 @@ class ActiveSetSolver:
                 "task-space QP: non-finite joint velocities (non-finite input?)",
                 problem=problem_data(jac, v, d, lb, ub, self.w_p),
             )
-        lbl = lb.tolist()
-        ubl = ub.tolist()
+        lbl = lb if isinstance(lb, list) else lb.tolist()
+        ubl = ub if isinstance(ub, list) else ub.tolist()
         touching = False
         for i in range(7):
             xi = xl[i]
@@ -451,7 +453,7 @@ class ClarabelSolver:
         return solver.solve()
 
     def solve(
-        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
+        self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: Bounds, ub: Bounds
     ) -> FloatArray:
         """(7,) joint velocities [rad/s]; same contract as :meth:`ActiveSetSolver.solve`."""
         clarabel = self._clarabel
@@ -461,6 +463,7 @@ class ClarabelSolver:
         scale = task_scale(manip, self.manipulability_min)
         info.manipulability, info.task_scale, info.iterations = manip, scale, 0
         v = v * scale
+        lb, ub = np.asarray(lb, dtype=float), np.asarray(ub, dtype=float)
         bounds = np.concatenate((ub, -lb))
         a = self._sparse.vstack((self._sparse.csc_matrix(jac), self._box), format="csc")
         cones = [clarabel.ZeroConeT(4), clarabel.NonnegativeConeT(14)]

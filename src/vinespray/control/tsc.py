@@ -15,8 +15,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vinespray.control.config import TaskSpaceConfig
-from vinespray.control.limits import PositionLimit, VelocityLimit, combine
-from vinespray.control.solvers import SolveInfo, make_solver
+from vinespray.control.limits import BoundsCache, PositionLimit, VelocityLimit, combine
+from vinespray.control.solvers import Bounds, SolveInfo, make_solver
 from vinespray.control.tasks import PostureTask, SprayTask
 from vinespray.errors import SolverError
 from vinespray.robot.kinematics import Gen3Sprayer
@@ -59,6 +59,7 @@ class TaskSpaceController:
             manipulability_min=cfg.manipulability_min,
             max_iterations=cfg.max_iterations,
         )
+        self._bounds_cache = BoundsCache(self.position_limit, self.velocity_limit)
         self._box = np.empty((2, 7))
         self._lower = self._box[0]
         self._upper = self._box[1]
@@ -80,9 +81,14 @@ class TaskSpaceController:
         return self._lower, self._upper
 
     def _solve(
-        self, q: ArrayLike, jac: FloatArray, v_d: FloatArray, qdot_d: FloatArray, dt: float | None
+        self,
+        q: ArrayLike,
+        jac: FloatArray,
+        v_d: FloatArray,
+        qdot_d: FloatArray,
+        lower: Bounds,
+        upper: Bounds,
     ) -> FloatArray:
-        lower, upper = self.bounds(q, dt)
         try:
             return self.solver.solve(jac, v_d, qdot_d, lower, upper)
         except SolverError as exc:
@@ -100,8 +106,9 @@ class TaskSpaceController:
         :class:`~vinespray.errors.SolverError` (with ``.problem``) if the QP cannot be solved.
         """
         jac = self.arm.evaluate(q)[2]
+        lower, upper = self.bounds(q, dt)
         return self._solve(
-            q, jac, np.asarray(v_d, dtype=float), np.asarray(qdot_d, dtype=float), dt
+            q, jac, np.asarray(v_d, dtype=float), np.asarray(qdot_d, dtype=float), lower, upper
         )
 
     def track(
@@ -122,7 +129,7 @@ class TaskSpaceController:
         ``kinematics`` is ``arm.evaluate(q)`` for this ``q`` when the caller has it already (saves
         a forward-kinematics pass on the hot path).
         """
-        q = np.array(q, dtype=float)
+        q = np.asarray(q, dtype=float)
         p, roll, jac = self.arm.evaluate(q) if kinematics is None else kinematics
         p_arm_spray = p.copy()
         y_d = self.y_desired if y_desired is None else float(y_desired)
@@ -130,7 +137,10 @@ class TaskSpaceController:
             v_x=v_x, v_z=v_z, y=float(p_arm_spray[1]), y_desired=y_d, roll=roll
         )
         qdot_d = self.posture_task.velocity(q)
-        qdot = self._solve(q, jac, v_d, qdot_d, dt)
+        lower, upper = self._bounds_cache.bounds(
+            q, q.tolist(), self.config.dt if dt is None else dt
+        )
+        qdot = self._solve(q, jac, v_d, qdot_d, lower, upper)
         info = self.solver.info
         return TaskSpaceResult(
             qdot=qdot.copy(),

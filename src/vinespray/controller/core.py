@@ -362,7 +362,8 @@ class SprayController:
         self, now: float, v_base: float, qdot: FloatArray, *, pump: bool
     ) -> Command:
         """Guard the command: finite, within velocity limits, base within its acceleration."""
-        if not (math.isfinite(v_base) and math.isfinite(float(qdot.sum()))):
+        # a sum of Python floats is not finite if any term is NaN or infinite
+        if not math.isfinite(v_base + sum(qdot.tolist())):
             self._latched = "computed a non-finite command"
             self._begin_stop(self._latched)
             v_base = self._v_base_cmd if math.isfinite(self._v_base_cmd) else 0.0

@@ -8,6 +8,7 @@ string) when something is wrong, so the status always says why the controller st
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,6 +83,9 @@ class FeedbackMonitor:
         self._v_base_max = float(v_base_max)
         self.last_fresh: Feedback | None = None
         self._same_ticks = [0] * self._q_lo.size  # per joint: identical readings while commanded
+        self._counting = False  # some entry of _same_ticks may be non-zero
+        self._last_q_of: Feedback | None = None  # the feedback _last_q_list was read from
+        self._last_q_list: list[float] = []  # its q, as a list
         self._frozen: tuple[int, float] | None = None  # (joint, reading) of a detected freeze
 
     def is_new(self, fb: Feedback | None) -> bool:
@@ -112,13 +116,20 @@ class FeedbackMonitor:
             return f"stale feedback: a measurement older than {timeout} s"
         if age < -FUTURE_TOLERANCE:
             return "feedback stamped in the future (clock mismatch?)"
-        for j, (v, lo, hi) in enumerate(zip(q_list, self._q_lo_list, self._q_hi_list, strict=True)):
-            if v < lo or v > hi:
-                return f"joint {j + 1} at {v:.4f} rad is outside its limits"
+        if not (
+            all(map(operator.le, self._q_lo_list, q_list))
+            and all(map(operator.le, q_list, self._q_hi_list))
+        ):
+            for j, (v, lo, hi) in enumerate(
+                zip(q_list, self._q_lo_list, self._q_hi_list, strict=True)
+            ):
+                if v < lo or v > hi:
+                    return f"joint {j + 1} at {v:.4f} rad is outside its limits"
         frozen = self._frozen_joint(q_list, qdot_commanded)
         if frozen:
             return frozen
         self.last_fresh = fb
+        self._last_q_of, self._last_q_list = fb, q_list
         return ""
 
     def _frozen_joint(self, q_list: list[float], qdot_commanded: FloatArray) -> str:
@@ -132,11 +143,18 @@ class FeedbackMonitor:
         last = self.last_fresh
         if last is None:
             return ""
+        previous = self._last_q_list if self._last_q_of is last else last.q.tolist()
+        same = self._same_ticks
+        if not any(map(operator.eq, q_list, previous)):  # every joint's reading changed
+            if self._counting:
+                same[:] = [0] * len(same)
+                self._counting = False
+            return ""
+        self._counting = True
         threshold = self.config.frozen_encoder_qdot
         ticks = self.config.frozen_encoder_ticks
-        same = self._same_ticks
         for j, (v, prev, qd) in enumerate(
-            zip(q_list, last.q.tolist(), qdot_commanded.tolist(), strict=True)
+            zip(q_list, previous, qdot_commanded.tolist(), strict=True)
         ):
             if v == prev and abs(qd) > threshold:
                 same[j] += 1

@@ -1,11 +1,17 @@
-"""A growing table of float columns, filled one row per control step (no per-step allocation
-beyond one small list)."""
+"""A growing table of float columns, filled one row per control step.
+
+Rows are gathered in a small list and copied into the table in blocks (one numpy conversion per
+block is far cheaper than one per row), so appending costs little more than a list append.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from vinespray.controller.types import FloatArray
+
+#: rows gathered before they are copied into the table
+_BLOCK = 256
 
 
 class Recorder:
@@ -20,21 +26,43 @@ class Recorder:
             start += width
         self.width = start
         self._data = np.empty((max(capacity, 16), self.width))
-        self.n = 0
+        self._stored = 0  # rows in _data
+        self._pending: list[list[float]] = []
+
+    @property
+    def n(self) -> int:
+        """Rows recorded."""
+        return self._stored + len(self._pending)
 
     def append(self, values: list[float]) -> None:
-        """Add one row; ``values`` has ``self.width`` numbers in layout order."""
-        if self.n == self._data.shape[0]:
-            grown = np.empty((2 * self.n, self.width))
-            grown[: self.n] = self._data
+        """Add one row; ``values`` has ``self.width`` numbers in layout order (it is kept until
+        the next block is stored: do not modify it)."""
+        if len(values) != self.width:
+            raise ValueError(f"recorder: a row of {len(values)} values, expected {self.width}")
+        pending = self._pending
+        pending.append(values)
+        if len(pending) >= _BLOCK:
+            self._store()
+
+    def _store(self) -> None:
+        pending = self._pending
+        if not pending:
+            return
+        block = np.array(pending, dtype=float)
+        n, k = self._stored, block.shape[0]
+        if n + k > self._data.shape[0]:
+            grown = np.empty((max(2 * self._data.shape[0], n + k), self.width))
+            grown[:n] = self._data[:n]
             self._data = grown
-        self._data[self.n] = values
-        self.n += 1
+        self._data[n : n + k] = block
+        self._stored = n + k
+        pending.clear()
 
     def column(self, name: str) -> FloatArray:
         """The recorded values of ``name``: (n,) for width 1, else (n, width) (a view)."""
+        self._store()
         s = self._slices[name]
-        block = self._data[: self.n, s]
+        block = self._data[: self._stored, s]
         return block[:, 0] if self.layout[name] == 1 else block
 
     def columns(self) -> dict[str, FloatArray]:

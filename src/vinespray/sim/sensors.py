@@ -37,11 +37,19 @@ class Sensors:
         self.faults = faults
         self._rng = rng
         self._frozen_q: FloatArray | None = None
+        self._exact = not (
+            config.joint_noise > 0
+            or config.joint_resolution > 0
+            or config.odometry_slip != 0
+            or config.odometry_noise > 0
+        )
 
     def read(self, t: float, q: FloatArray, p_base: float, v_base: float) -> Feedback | None:
         """Feedback taken at ``t`` [s] from the true joints ``q`` (7,), base position and speed."""
         c = self.config
         faults = self.faults
+        if self._exact and not faults.faults:  # no noise, slip or fault: the true state
+            return Feedback(t=t, q=np.array(q, dtype=float), p_base=float(p_base), v_base=v_base)
         if faults.active("dropout", t):
             return None
         q_meas = q

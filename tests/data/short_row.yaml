@@ -1,5 +1,5 @@
-# vinespray row file: a short row for fast tests, two small vines with a 0.6 m gap,
-# 2.5 m from the first to the last point.
+# vinespray test row: two small vines with a 0.6 m gap, 2.5 m from the first to the last point.
+# A fixture of the test suite (fast to simulate), not one of the example rows in examples/rows.
 # x [m] along the row, lower/upper [m] foliage boundaries above the ground.
 version: 1
 name: short-row
