@@ -9,7 +9,7 @@ quantities are in the arm-base frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -24,9 +24,8 @@ from vinespray.robot.kinematics import Gen3Sprayer
 FloatArray = NDArray[np.float64]
 
 
-@dataclass(frozen=True, slots=True)
-class TaskSpaceResult:
-    """One control step of :meth:`TaskSpaceController.track`."""
+class TaskSpaceResult(NamedTuple):
+    """One control step of :meth:`TaskSpaceController.track` (immutable)."""
 
     qdot: FloatArray  # (7,) [rad/s] joint velocity command
     v_d: FloatArray  # (4,) desired task velocity (v_x, v_y, v_z [m/s], roll rate [rad/s])

@@ -32,24 +32,40 @@ log = logging.getLogger(__name__)
 
 
 class _BandLookup:
-    """Fast scalar test of a point against the foliage band (called every control step)."""
+    """Fast scalar test of a point against the foliage band (called every control step).
+
+    Remembers the last boundary interval: the spray frame moves little between two steps, so
+    the next point is nearly always in the same one and needs no search.
+    """
 
     def __init__(self, row: Row) -> None:
         self._starts = [s.start for s in row.segments]
         self._segments = [
             (s.end, s.x.tolist(), s.lower.tolist(), s.upper.tolist()) for s in row.segments
         ]
+        # the last interval: x range [x0, x1), its width and its lower/upper (start, rise)
+        self._x0, self._x1, self._w = math.inf, -math.inf, 1.0
+        self._lo = self._up = (0.0, 0.0)
 
     def contains(self, x: float, z: float) -> bool:
-        i = bisect.bisect_right(self._starts, x) - 1
-        if i < 0:
-            return False
-        end, xs, lo, up = self._segments[i]
-        if x > end:
-            return False
-        j = min(max(bisect.bisect_right(xs, x) - 1, 0), len(xs) - 2)
-        f = (x - xs[j]) / (xs[j + 1] - xs[j])
-        return lo[j] + f * (lo[j + 1] - lo[j]) <= z <= up[j] + f * (up[j + 1] - up[j])
+        x0 = self._x0
+        if not x0 <= x < self._x1:
+            i = bisect.bisect_right(self._starts, x) - 1
+            if i < 0:
+                return False
+            end, xs, lo, up = self._segments[i]
+            if x > end:
+                return False
+            j = min(max(bisect.bisect_right(xs, x) - 1, 0), len(xs) - 2)
+            x0, x1 = xs[j], xs[j + 1]
+            self._x0, self._w = x0, x1 - x0
+            self._x1 = x1 if j < len(xs) - 2 else math.nextafter(x1, math.inf)  # end included
+            self._lo = (lo[j], lo[j + 1] - lo[j])
+            self._up = (up[j], up[j + 1] - up[j])
+        f = (x - x0) / self._w
+        lo_a, lo_d = self._lo
+        up_a, up_d = self._up
+        return lo_a + f * lo_d <= z <= up_a + f * up_d
 
 
 @dataclass
@@ -280,26 +296,36 @@ class SprayController:
                 f"MPC {why}; following the previous plan ({self._mpc_failures}/{limit})"
             )
 
-    def _plan_at(self, s: float) -> tuple[list[float], list[float]] | None:
-        """Planned positions and velocities ``[p_Bx, p_Ax, p_Sz]``, ``[v_Bx, v_Ax, v_Sz]``,
-        ``s`` [s] after the plan's start (constant acceleration over each MPC step)."""
+    def _plan_at(self, s: float, ahead: float = 0.0) -> tuple[list[float], list[float]] | None:
+        """Planned positions ``[p_Bx, p_Ax, p_Sz]`` ``s`` [s] after the plan's start and planned
+        velocities ``[v_Bx, v_Ax, v_Sz]`` ``ahead`` [s] later (constant acceleration over each
+        MPC step); None past the plan's end."""
         assert self._plan_x is not None and self._plan_u is not None
-        k = int(s // self._T)
-        if k >= self._N:
+        T = self._T
+        s_v = s + ahead
+        k = int(s // T)
+        k_v = int(s_v // T)
+        if k >= self._N or k_v >= self._N:
             return None
         if k < 0:
-            k, s_k = 0, 0.0
+            k, s = 0, 0.0
         else:
-            s_k = s - k * self._T
+            s -= k * T
+        if k_v < 0:
+            k_v, s_v = 0, 0.0
+        else:
+            s_v -= k_v * T
         x = self._plan_x[k]
         u = self._plan_u[k]
-        h = 0.5 * s_k * s_k
+        h = 0.5 * s * s
         pos = [
-            x[0] + x[3] * s_k + u[0] * h,
-            x[1] + x[4] * s_k + u[1] * h,
-            x[2] + x[5] * s_k + u[2] * h,
+            x[0] + x[3] * s + u[0] * h,
+            x[1] + x[4] * s + u[1] * h,
+            x[2] + x[5] * s + u[2] * h,
         ]
-        vel = [x[3] + u[0] * s_k, x[4] + u[1] * s_k, x[5] + u[2] * s_k]
+        x = self._plan_x[k_v]
+        u = self._plan_u[k_v]
+        vel = [x[3] + u[0] * s_v, x[4] + u[1] * s_v, x[5] + u[2] * s_v]
         return pos, vel
 
     def _record_plan_now(self) -> None:
@@ -316,14 +342,12 @@ class SprayController:
 
     def _track(self, fb: Feedback, now: float, dt: float) -> Command:
         s_now = self._tau - self._plan_tau
-        planned = self._plan_at(s_now)
-        ahead = self._plan_at(s_now + 0.5 * self._dt)  # mid-step velocity: exact for a ramp
-        if planned is None or ahead is None:
+        planned = self._plan_at(s_now, 0.5 * self._dt)  # mid-step velocity: exact for a ramp
+        if planned is None:
             self._latched = "MPC plan ran out"
             self._begin_stop(self._latched)
             return self._stopping_command(now, dt)
-        pos, _ = planned
-        _, v_mid = ahead
+        pos, v_mid = planned
         info = self.info
         p = info.p_world_spray
         if not info.mpc_solved:

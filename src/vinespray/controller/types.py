@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,12 +21,12 @@ class Status(enum.Enum):
     FINISHED = "finished"  # the reference has passed the end of the row and the robot is at rest
 
 
-@dataclass(frozen=True, slots=True)
-class Feedback:
-    """One measurement of the robot, as the controller sees it.
+class Feedback(NamedTuple):
+    """One measurement of the robot, as the controller sees it (immutable).
 
     ``t`` is the time the measurement was taken [s] on the controller's clock; the controller
-    compares it with its own ``now`` to detect stale feedback.
+    compares it with its own ``now`` to detect stale feedback. (A named tuple rather than a
+    frozen dataclass: one is made every control step, and a tuple is cheaper to build.)
     """
 
     t: float  # [s] measurement time stamp
@@ -35,9 +35,9 @@ class Feedback:
     v_base: float = 0.0  # [m/s] base velocity along the row (odometry)
 
 
-@dataclass(frozen=True, slots=True)
-class Command:
-    """One command to the robot. Always finite and within limits (the controller guarantees it)."""
+class Command(NamedTuple):
+    """One command to the robot (immutable). Always finite and within limits (the controller
+    guarantees it)."""
 
     t: float  # [s] time the command was computed (controller clock)
     v_base: float  # [m/s] base velocity along the row
