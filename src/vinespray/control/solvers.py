@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import logging
 import math
+import operator
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -215,6 +216,9 @@ class ActiveSetSolver:
             )
         lbl = lb if isinstance(lb, list) else lb.tolist()
         ubl = ub if isinstance(ub, list) else ub.tolist()
+        if all(map(operator.le, lbl, xl)) and all(map(operator.le, xl, ubl)):
+            info.status = TRACKED  # the common case: no bound in the way
+            return x
         touching = False
         for i in range(7):
             xi = xl[i]
