@@ -29,13 +29,19 @@ factorisation; rows with out-of-range multipliers leave it; a round or two adds 
 row at once. In the common case that already is the optimum, and the iterations above only
 finish the rest. Their final active set is solved afresh, so the result is exact to rounding
 (iterative refinement instead, where that set is numerically dependent).
+
+An active set is written as a tuple of *codes*, one per row: ``i`` for row ``i`` on its upper
+bound, ``m + i`` on its lower bound. In a closed loop the same sets come back (a bound held over
+many solves, a periodic reference), so the solver keeps the Cholesky factors of recent sets
+(``D`` is constant: a set met again costs one triangular solve) and remembers, per guess, the
+set it ended on; that set is tried first, and kept only if every optimality condition holds.
+Remembering changes the work, never the result: any set passing those checks is the optimum.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -44,10 +50,13 @@ from scipy.linalg import lapack
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+Codes = tuple[int, ...]  # an active set: per row, i on its upper bound or m + i on its lower
 
 _DEPENDENT = 1e-11  # a row whose Schur complement is below this fraction of D_pp is dependent
 _POLISHES = 5  # exact re-solves of the final active set before giving up
 _SINGLE_DROPS = 3  # passes of a guess that drop one row before all out-of-range rows go
+_FACTOR_FLOATS = 1_000_000  # remembered factors: at most this many floats of D's rows (8 MB)
+_REMEMBERED_GUESSES = 4096  # guess -> the set it ended on, at most this many
 _EMPTY_I = np.zeros(0, dtype=np.intp)
 _EMPTY_F = np.zeros(0)
 _EMPTY_I.flags.writeable = False
@@ -63,13 +72,14 @@ class SolveStatus(enum.StrEnum):
     NUMERICAL = "numerical_error"
 
 
-@dataclass(frozen=True, eq=False)
-class ActiveSetResult:
+class ActiveSetResult(NamedTuple):
     """The end of a solve.
 
     ``active`` (k,) rows on a bound, ``side`` (k,) +1 lower / -1 upper, ``mu_active`` (k,) their
     multipliers; ``saturated`` (s,) soft rows beyond their bound on ``saturated_side`` (s,), held
-    at ``mu_saturated = side * rho``; ``v`` (m,) the outputs.
+    at ``mu_saturated = side * rho``; ``v`` (m,) the outputs. ``codes``: the active set as
+    ascending codes (see the module's docstring), ``None`` if not given. The arrays may be
+    shared with the solver's memory: never write them.
     """
 
     status: SolveStatus
@@ -81,6 +91,7 @@ class ActiveSetResult:
     saturated_side: IntArray
     mu_saturated: FloatArray
     v: FloatArray
+    codes: Codes | None = None
 
 
 class Guess(NamedTuple):
@@ -93,12 +104,23 @@ class Guess(NamedTuple):
     saturated_side: IntArray
 
 
+class _Factor(NamedTuple):
+    """An active set and the factor of its block of ``D``, kept by the solver and shared by
+    every solve that meets the same set: its arrays are never written."""
+
+    codes: Codes  # the set, in the order its rows are stored
+    act: IntArray  # (k,) rows
+    side: IntArray  # (k,)
+    bound: FloatArray  # (k,) the bound each row is held on
+    rho: FloatArray  # (k,) L1 penalties of the rows
+    rho_min: float  # their smallest (inf for none)
+    rows: FloatArray  # (k, m) D[act]
+    chol: FloatArray  # (k, k) upper Cholesky factor of D[act, act]
+
+
 class _Start(NamedTuple):
-    act: IntArray
-    side: IntArray
-    mu: FloatArray
-    rows: FloatArray  # D[act]
-    chol: FloatArray  # upper Cholesky factor of D[act, act]
+    f: _Factor  # the active set
+    mu: FloatArray  # (k,) its multipliers
     sat: IntArray
     sat_side: IntArray
     v: FloatArray
@@ -131,14 +153,15 @@ class _ActiveRows:
             setattr(self, name, new)
 
     def load(self, st: _Start, inv: FloatArray) -> None:
-        k = st.act.size
+        f = st.f
+        k = f.act.size
         if self.idx.size < k:
             self._grow(k)
-        self.idx[:k] = st.act
-        self.side[:k] = st.side
-        self.q[:k] = st.side * st.mu
-        self.rho[:k] = self.rho_all[st.act]
-        self.rows[:k] = st.rows
+        self.idx[:k] = f.act
+        self.side[:k] = f.side
+        self.q[:k] = f.side * st.mu
+        self.rho[:k] = f.rho
+        self.rows[:k] = f.rows
         self.inv = inv
         self.k = k
 
@@ -215,8 +238,20 @@ class DualActiveSet:
         self.tol = tol
         self.max_iter = max_iter
         self._act = _ActiveRows(self.d, self.rho)
-        self._m = self.d.shape[0]
-        self._bound = np.concatenate((self.hi, self.lo))  # [upper, lower] bound of each row
+        m = self.m = self.d.shape[0]
+        self._bound = np.concatenate((self.hi, self.lo))  # per code: the bound it holds
+        self._row_of = np.concatenate((np.arange(m), np.arange(m))).astype(np.intp)
+        self._side_of = np.repeat(np.array([-1, 1], dtype=np.intp), m)
+        self._factors: dict[Codes, _Factor] = {}  # oldest first
+        self._factor_floats = 0
+        self._ends: dict[Codes, Codes] = {}  # guess -> the set it ended on, where different
+        self._no_factor = _Factor(
+            (), _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, math.inf, self.d[_EMPTY_I], np.zeros((0, 0))
+        )
+
+    def codes(self, active: IntArray, side: IntArray) -> Codes:
+        """The active set ``active``, ``side`` (k,) as ascending codes."""
+        return tuple(sorted((active + self.m * (side > 0)).tolist()))
 
     def violation(self, v: FloatArray) -> FloatArray:
         """(m,) how far each row is outside its bounds (<= 0 inside)."""
@@ -225,79 +260,6 @@ class DualActiveSet:
     def _inside(self, v: FloatArray, rows: IntArray, side: IntArray) -> FloatArray:
         """For saturated rows: how far they are back inside their violated bound (<= 0 right)."""
         return np.where(side > 0, v[rows] - self.lo[rows], self.hi[rows] - v[rows])
-
-    # -- guessed active sets, solved exactly ----------------------------------------------------
-
-    def _consistent(
-        self,
-        v_unc: FloatArray,
-        act: IntArray,
-        side: IntArray,
-        sat: IntArray,
-        sat_side: IntArray,
-    ) -> _Start | None:
-        """Solve a guessed active set exactly; rows whose multiplier is out of range leave it (to
-        inactive, or saturated) until the rest is consistent. ``None`` when the guess holds
-        dependent rows (``D[A, A]`` not positive definite)."""
-        d, rho = self.d, self.rho
-        base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
-        # Row i is held on its lower (side +1) or upper (side -1) bound: D[A, A] mu = rhs.
-        rhs = self._bound[act + self._m * (side > 0)] - base[act]
-        rho_a = rho[act]
-        rows = d[act]  # a fresh copy, reordered in place as rows leave
-        passes = 0
-        while act.size:
-            chol, mu, info = lapack.dposv(rows[:, act], rhs)
-            if info != 0:
-                return None
-            q = side * mu
-            # How far each multiplier is out of its range [0, rho] (<= 0 in range).
-            bad = np.maximum(-q, q - rho_a)
-            j = int(bad.argmax())
-            if bad[j] <= 0.0:
-                return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows)
-            # The row furthest out of range leaves (saturated if above rho, else inactive); after
-            # a few such passes, all rows out of range leave at once (bounds the work).
-            passes += 1
-            if passes <= _SINGLE_DROPS:
-                act, side, rho_a = act.copy(), side.copy(), rho_a.copy()
-                if q[j] > rho_a[j]:
-                    sat = np.append(sat, act[j])
-                    sat_side = np.append(sat_side, side[j])
-                    shift = (side[j] * rho_a[j]) * rows[j]
-                    base = base + shift
-                    rhs = rhs - shift[act]
-                # Row j leaves: the last row takes its place (the order does not matter).
-                last = act.size - 1
-                for arr in (act, side, rhs, rho_a, rows):
-                    arr[j] = arr[last]
-                act, side, rhs, rho_a, rows = (
-                    act[:last],
-                    side[:last],
-                    rhs[:last],
-                    rho_a[:last],
-                    rows[:last],
-                )
-                continue
-            high = q > rho_a
-            if high.any():
-                sat = np.concatenate((sat, act[high]))
-                sat_side = np.concatenate((sat_side, side[high]))
-                shift = (side[high] * rho_a[high]) @ rows[high]
-                base = base + shift
-                rhs = rhs - shift[act]
-            keep = bad <= 0.0
-            act, side, rhs, rho_a, rows = act[keep], side[keep], rhs[keep], rho_a[keep], rows[keep]
-        no_rows = d[_EMPTY_I]
-        return _Start(_EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy())
-
-    def _start_violations(self, st: _Start) -> FloatArray:
-        viol = np.maximum(self.lo - st.v, st.v - self.hi)
-        if st.act.size:
-            viol[st.act] = -math.inf
-        if st.sat.size:
-            viol[st.sat] = self._inside(st.v, st.sat, st.sat_side)
-        return viol
 
     # -- the method ----------------------------------------------------------------------------
 
@@ -309,26 +271,83 @@ class DualActiveSet:
         rounds: int = 3,
     ) -> ActiveSetResult:
         """Solve for the outputs at the unconstrained optimum ``v_unc`` (m,), optionally warm
-        started from a ``guess`` of the active and saturated sets.
+        started from a ``guess`` of the active and saturated sets (see :meth:`solve_codes`)."""
+        if guess is None:
+            return self.solve_codes(v_unc, (), rounds=rounds)
+        return self.solve_codes(
+            v_unc,
+            self.codes(guess.active, guess.side),
+            guess.saturated,
+            guess.saturated_side,
+            rounds=rounds,
+        )
+
+    def solve_codes(
+        self,
+        v_unc: FloatArray,
+        codes: Codes,
+        saturated: IntArray = _EMPTY_I,
+        saturated_side: IntArray = _EMPTY_I,
+        *,
+        rounds: int = 3,
+    ) -> ActiveSetResult:
+        """Solve for the outputs at the unconstrained optimum ``v_unc`` (m,), warm started from
+        the active set ``codes`` (ascending) and the soft rows ``saturated`` (s,) beyond their
+        bound on ``saturated_side`` (s,).
 
         The guess is solved exactly; then up to ``rounds`` times every violated row joins it at
         once (rows with out-of-range multipliers leave it). If that has not found the optimum,
-        the dual active-set iterations finish from the last consistent guess.
+        the dual active-set iterations finish from the last consistent guess. A guess (without
+        saturated rows) seen before first tries the set it ended on then.
         """
+        if not codes or saturated.size:
+            return self._solve(v_unc, codes, saturated, saturated_side, rounds)
+        end = self._ends.get(codes)
+        if end is not None:
+            res = self._solve_as_is(v_unc, end)
+            if res is not None:
+                return res
+        res = self._solve(v_unc, codes, saturated, saturated_side, rounds)
+        ended = res.codes
+        if res.status is SolveStatus.OPTIMAL and ended and not res.saturated.size:
+            if ended != codes:
+                if end is None and len(self._ends) >= _REMEMBERED_GUESSES:
+                    del self._ends[next(iter(self._ends))]
+                self._ends[codes] = ended
+            elif end is not None:
+                del self._ends[codes]
+        return res
+
+    def _solve_as_is(self, v_unc: FloatArray, codes: Codes) -> ActiveSetResult | None:
+        """The optimum if the active set ``codes`` is optimal as it stands (no row leaves or
+        joins it), else ``None``."""
+        st = self._consistent(v_unc, codes, _EMPTY_I, _EMPTY_I, strict=True)
+        if st is None or not self._start_violations(st).max() <= self.tol:
+            return None
+        return self._result(st)
+
+    def _result(self, st: _Start) -> ActiveSetResult:
+        """An optimal solve ending on ``st``."""
+        f = st.f
+        mu_sat = st.sat_side * self.rho[st.sat] if st.sat.size else _EMPTY_F
+        return ActiveSetResult(
+            SolveStatus.OPTIMAL, 0, f.act, f.side, st.mu, st.sat, st.sat_side, mu_sat, st.v,
+            f.codes,
+        )  # fmt: skip
+
+    def _solve(
+        self, v_unc: FloatArray, codes: Codes, sat: IntArray, sat_side: IntArray, rounds: int
+    ) -> ActiveSetResult:
+        """:meth:`solve_codes` without the remembered ends."""
         tol = self.tol
-        empty = _EMPTY_I
-        st = self._consistent(v_unc, *(guess or (empty, empty, empty, empty)))
+        st = self._consistent(v_unc, codes, sat, sat_side)
         if st is None:  # a dependent guess: start cold
-            st = self._consistent(v_unc, empty, empty, empty, empty)
+            st = self._consistent(v_unc, (), _EMPTY_I, _EMPTY_I)
             assert st is not None
         viol = self._start_violations(st)
         for attempt in range(rounds + 1):
             if viol.size == 0 or viol.max() <= tol:
-                # The guess is the optimum, solved exactly.
-                return ActiveSetResult(
-                    SolveStatus.OPTIMAL, 0, st.act, st.side, st.mu, st.sat, st.sat_side,
-                    st.sat_side * self.rho[st.sat] if st.sat.size else _EMPTY_F, st.v,
-                )  # fmt: skip
+                return self._result(st)  # the guess is the optimum, solved exactly
             if attempt == rounds:
                 break
             new = (viol > tol).nonzero()[0]
@@ -342,27 +361,110 @@ class DualActiveSet:
                 )
                 sat, sat_side = sat[~back], sat_side[~back]
             grown = self._consistent(
-                v_unc,
-                np.concatenate((st.act, new)),
-                np.concatenate((st.side, new_side)),
-                sat,
-                sat_side,
+                v_unc, tuple(sorted(st.f.codes + self.codes(new, new_side))), sat, sat_side
             )
             if grown is None:
                 break
             st = grown
             viol = self._start_violations(st)
-        self._act.load(st, _inverse_from_cholesky(st.chol) if st.act.size else np.zeros((0, 0)))
+        self._act.load(st, _inverse_from_cholesky(st.f.chol) if st.f.codes else np.zeros((0, 0)))
         sat_map = dict(zip(st.sat.tolist(), st.sat_side.tolist(), strict=True))
         status, iterations, v = self._iterate(v_unc, st.v, viol, sat_map)
         a = self._act
         k = a.k
         s_idx = np.fromiter(sat_map.keys(), dtype=np.intp, count=len(sat_map))
         s_side = np.fromiter(sat_map.values(), dtype=np.intp, count=len(sat_map))
+        idx, side = a.idx[:k].copy(), a.side[:k].copy()
         return ActiveSetResult(
-            status, iterations, a.idx[:k].copy(), a.side[:k].copy(), a.mu(),
-            s_idx, s_side, s_side * self.rho[s_idx], v,
+            status, iterations, idx, side, a.mu(), s_idx, s_side, s_side * self.rho[s_idx], v,
+            self.codes(idx, side),
         )  # fmt: skip
+
+    # -- guessed active sets, solved exactly ----------------------------------------------------
+
+    def _factor(self, codes: Codes) -> _Factor | None:
+        """The factor of the active set ``codes`` (k >= 1): kept, or computed now and kept (the
+        oldest go beyond a memory budget). ``None`` if its rows are dependent."""
+        f = self._factors.get(codes)
+        if f is not None:
+            return f
+        c = np.array(codes, dtype=np.intp)
+        act = self._row_of[c]
+        rows = self.d[act]
+        chol, info = lapack.dpotrf(rows[:, act])
+        if info != 0:
+            return None
+        rho = self.rho[act]
+        f = _Factor(
+            codes, act, self._side_of[c], self._bound[c], rho, min(rho.tolist()), rows, chol
+        )
+        self._factors[codes] = f
+        self._factor_floats += rows.size
+        while self._factor_floats > _FACTOR_FLOATS and len(self._factors) > 1:
+            oldest = next(iter(self._factors))
+            self._factor_floats -= self._factors.pop(oldest).rows.size
+        return f
+
+    def _consistent(
+        self,
+        v_unc: FloatArray,
+        codes: Codes,
+        sat: IntArray,
+        sat_side: IntArray,
+        *,
+        strict: bool = False,
+    ) -> _Start | None:
+        """Solve a guessed active set exactly; rows whose multiplier is out of range leave it (to
+        inactive, or saturated) until the rest is consistent (``strict``: ``None`` instead).
+        ``None`` when the guess holds dependent rows (``D[A, A]`` not positive definite). Rows
+        leave in place, so ascending codes stay ascending."""
+        d, rho = self.d, self.rho
+        base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
+        passes = 0
+        while codes:
+            f = self._factor(codes)
+            if f is None:
+                return None
+            # Row i is held on its lower (side +1) or upper (side -1) bound: D[A, A] mu = rhs.
+            mu, info = lapack.dpotrs(f.chol, f.bound - base[f.act])
+            if info != 0:
+                return None
+            q = f.side * mu
+            ql = q.tolist()
+            if min(ql) >= 0.0 and max(ql) <= f.rho_min:  # all in range (the common case, cheap)
+                return _Start(f, mu, sat, sat_side, base + mu @ f.rows)
+            # How far each multiplier is out of its range [0, rho] (<= 0 in range).
+            bad = np.maximum(-q, q - f.rho)
+            j = int(bad.argmax())
+            if bad[j] <= 0.0:
+                return _Start(f, mu, sat, sat_side, base + mu @ f.rows)
+            if strict:
+                return None
+            # The row furthest out of range leaves (saturated if above rho, else inactive); after
+            # a few such passes, all rows out of range leave at once (bounds the work).
+            passes += 1
+            if passes <= _SINGLE_DROPS:
+                if q[j] > f.rho[j]:
+                    sat = np.append(sat, f.act[j])
+                    sat_side = np.append(sat_side, f.side[j])
+                    base = base + (f.side[j] * f.rho[j]) * f.rows[j]
+                codes = codes[:j] + codes[j + 1 :]
+                continue
+            high = q > f.rho
+            if high.any():
+                sat = np.concatenate((sat, f.act[high]))
+                sat_side = np.concatenate((sat_side, f.side[high]))
+                base = base + (f.side[high] * f.rho[high]) @ f.rows[high]
+            codes = tuple(c for c, ok in zip(codes, (bad <= 0.0).tolist(), strict=True) if ok)
+        return _Start(self._no_factor, _EMPTY_F, sat, sat_side, base.copy())
+
+    def _start_violations(self, st: _Start) -> FloatArray:
+        viol = np.maximum(self.lo - st.v, st.v - self.hi)
+        if st.f.codes:
+            viol[st.f.act] = -math.inf
+        if st.sat.size:
+            viol[st.sat] = self._inside(st.v, st.sat, st.sat_side)
+        return viol
 
     def _violations(self, v: FloatArray, sat: dict[int, int]) -> FloatArray:
         viol = self.violation(v)
@@ -468,14 +570,16 @@ class DualActiveSet:
         k = act.k
         s_idx = np.fromiter(sat.keys(), dtype=np.intp, count=len(sat))
         s_side = np.fromiter(sat.values(), dtype=np.intp, count=len(sat))
-        st = self._consistent(v_unc, act.idx[:k].copy(), act.side[:k].copy(), s_idx, s_side)
+        # (In the kept rows' order, so that the kept inverse fits an unchanged set.)
+        codes = tuple((act.idx[:k] + self.m * (act.side[:k] > 0)).tolist())
+        st = self._consistent(v_unc, codes, s_idx, s_side)
         if st is None:
             return self._refine(v_unc, sat)
         viol = self._start_violations(st)
         ok = bool(viol.size == 0 or viol.max() <= self.tol)
-        changed = st.act.size != k or st.sat.size != s_idx.size
+        changed = st.f.act.size != k or st.sat.size != s_idx.size
         if changed or not ok:
-            inv = _inverse_from_cholesky(st.chol) if st.act.size else np.zeros((0, 0))
+            inv = _inverse_from_cholesky(st.f.chol) if st.f.act.size else np.zeros((0, 0))
         else:
             inv = act.inv
         act.load(st, inv)

@@ -25,14 +25,14 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from vinespray.errors import SolverError, VinesprayError
-from vinespray.mpc.active_set import ActiveSetResult, DualActiveSet, Guess, SolveStatus
+from vinespray.mpc.active_set import ActiveSetResult, Codes, DualActiveSet, Guess, SolveStatus
 from vinespray.mpc.config import MPCConfig
 from vinespray.mpc.model import prediction_matrices, rollout_channels
 
@@ -47,6 +47,8 @@ IntArray = NDArray[np.intp]
 # per channel of the axis its accelerations a(0..N-1), positions p(1..N), velocities v(1..N).
 _AXES = ((0, 1), (2,))  # channels (0 base x, 1 arm x, 2 spray z) of the x and the z axis
 _DENSE_GAIN_MAX_ENTRIES = 600_000  # above this, per-axis input gains and a rollout
+_EMPTY_I = np.zeros(0, dtype=np.intp)
+_EMPTY_I.flags.writeable = False
 
 
 def _layout(n: int) -> tuple[slice, slice, slice]:
@@ -81,10 +83,11 @@ class Solution:
 
     Arrays: ``u`` (N, 3) inputs [m/s^2] at steps ``0..N-1``; ``x`` (N+1, 6) states at steps
     ``0..N`` (``x[0]`` is ``x0``); ``y`` (N, 2) outputs ``[p_Sx, p_Sz]`` [m] at steps ``1..N``.
-    ``objective`` is the criterion of eq. 8 (without the penalty of softened state bounds);
-    ``slack_max`` [m or m/s] the largest state-bound violation (0 when every state bound holds);
-    ``n_active`` the number of bounds in the solution's active set; ``iterations`` the dual
-    active-set steps taken (0 when the unconstrained optimum or the warm-started guess was it).
+    ``objective`` is the criterion of eq. 8 (without the penalty of softened state bounds),
+    computed from the arrays on first access; ``slack_max`` [m or m/s] the largest state-bound
+    violation (0 when every state bound holds); ``n_active`` the number of bounds in the
+    solution's active set; ``iterations`` the dual active-set steps taken (0 when the
+    unconstrained optimum or the warm-started guess was it).
 
     ``active_u`` (N, 3) and ``active_x`` (N, 6) (aligned with ``x[1:]``) mark the bounds:
     ``-1``/``+1`` on the lower/upper bound, ``-2``/``+2`` beyond it (a softened state bound),
@@ -99,15 +102,27 @@ class Solution:
     status: SolveStatus
     iterations: int
     solve_time_s: float
-    objective: float
     slack_max: float
     n_active: int
     _bounds: tuple[tuple[IntArray, ActiveSetResult], ...] = field(default=(), repr=False)
+    # (W_y, weights of out[6:] squared, out[6:], y_ref.ravel()): what the objective needs
+    _criterion: tuple[float, FloatArray, FloatArray, FloatArray] | None = field(
+        default=None, repr=False
+    )
 
     @property
     def found(self) -> bool:
         """True when the solve ended optimal."""
         return self.status is SolveStatus.OPTIMAL
+
+    @cached_property
+    def objective(self) -> float:
+        """The criterion of eq. 8 (without the penalty of softened state bounds)."""
+        if self._criterion is None:
+            raise AttributeError("objective: this Solution was built without its criterion")
+        w_track, weight, z, y_ref = self._criterion
+        e = self.y.reshape(-1) - y_ref
+        return float(w_track * np.vdot(e, e) + np.vdot(weight, z * z))
 
     @cached_property
     def _codes_duals(self) -> tuple[NDArray[np.int8], FloatArray]:
@@ -164,6 +179,7 @@ class _Axis:
         w_p = np.array([cfg.w_arm_offset if c == 1 else 0.0 for c in channels])
         # theta = [p0 (nc), v0 (nc), r (N)]; rows v = s_u U + s_theta theta.
         self.n_theta = 2 * nc + n_steps
+        ref_col = 0 if channels[0] != 2 else 1  # this axis' column of y_ref
         eye = np.eye(n_steps)
         s_u = np.zeros((3 * n, n))
         s_theta = np.zeros((3 * n, self.n_theta))
@@ -213,39 +229,66 @@ class _Axis:
         self.n_steps = n_steps
         self.gather = _axis_gather(channels, n_steps)  # its rows in ``out``
         self.gather_z = self.gather - 6  # its rows in ``out[6:]``
-        # Per row: the same bound one step earlier (-1 at step 0), and whether it is the last step.
+        # Per row: the same bound one step earlier (-1 at step 0). Per code (a row on one of its
+        # bounds, see vinespray.mpc.active_set): what it becomes in the next solve's guess, the
+        # code one step earlier and, at the last step, itself; in ascending order, so a shifted
+        # ascending set stays ascending.
         step = np.arange(3 * n) % n_steps
         self.row_earlier = np.where(step > 0, np.arange(3 * n) - 1, -1).astype(np.intp)
-        self.row_at_last = step == n_steps - 1
+        self.code_next: list[Codes] = [
+            (c - 1,) * (s > 0) + (c,) * (s == n_steps - 1)
+            for c, s in enumerate(np.tile(step, 2).tolist())
+        ]
+        # This axis' output y(1..N) (column 0: the sum of its channels' positions, 1: height)
+        # in ``out``, and where its channels' positions p(1..N) sit in its rows.
+        y_slice = _layout(n_steps)[2]
+        self.y_slice = slice(y_slice.start + ref_col, y_slice.stop, 2)
+        self.p_slices = tuple(slice((nc + i) * n_steps, (nc + i + 1) * n_steps) for i in range(nc))
         # Columns of theta_all = [x0 (6), y_ref.ravel() (2N)] making this axis' theta.
-        ref_col = 0 if channels[0] != 2 else 1
         self.theta_cols = np.concatenate(
             [list(channels), [3 + c for c in channels], 6 + ref_col + 2 * np.arange(n_steps)]
         ).astype(np.intp)
         self.warm: ActiveSetResult | None = None
 
-    def warm_guess(self) -> Guess | None:
-        """The previous active and saturated sets shifted one step earlier. A bound active at
-        the last step also stays active there: the end-of-horizon bound moves with the
-        horizon's end (e.g. the arm offset reaching its bound at the end), a bound held over the
-        whole horizon stays held. A wrong guess costs exact re-solves, never accuracy."""
+    def warm_start(self) -> tuple[Codes, IntArray, IntArray]:
+        """The previous active set (as codes) and saturated rows and sides, shifted one step
+        earlier; nothing without a previous solve. A bound active at the last step also stays
+        active there: the end-of-horizon bound moves with the horizon's end (e.g. the arm
+        offset reaching its bound at the end), a bound held over the whole horizon stays held.
+        A wrong guess costs exact re-solves, never accuracy."""
         prev = self.warm
         if prev is None:
-            return None
-        rows, sides = prev.active, prev.side
-        earlier = self.row_earlier[rows]
-        shifted = earlier >= 0
-        active, side = earlier[shifted], sides[shifted]
-        at_last = self.row_at_last[rows]
-        if at_last.any():
-            active = np.concatenate((active, rows[at_last]))
-            side = np.concatenate((side, sides[at_last]))
+            return (), _EMPTY_I, _EMPTY_I
+        codes = prev.codes
+        if codes is None:
+            codes = self.qp.codes(prev.active, prev.side)
+        succ = self.code_next
+        guess = tuple([s for c in codes for s in succ[c]])
         saturated, saturated_side = prev.saturated, prev.saturated_side
         if saturated.size:
             earlier = self.row_earlier[saturated]
             keep = earlier >= 0
             saturated, saturated_side = earlier[keep], saturated_side[keep]
-        return Guess(active, side, saturated, saturated_side)
+        return guess, saturated, saturated_side
+
+    def warm_guess(self) -> Guess | None:
+        """:meth:`warm_start` as a :class:`~vinespray.mpc.active_set.Guess` (``None`` without
+        a previous solve)."""
+        if self.warm is None:
+            return None
+        codes, saturated, saturated_side = self.warm_start()
+        c = np.array(codes, dtype=np.intp)
+        m = self.qp.m
+        return Guess(c % m, np.where(c >= m, 1, -1).astype(np.intp), saturated, saturated_side)
+
+    def write_outputs(self, out: FloatArray, v: FloatArray) -> None:
+        """Fill this axis' column of y(1..N) in ``out`` from its rows ``v`` (3 nc N,)."""
+        y = out[self.y_slice]
+        p = self.p_slices
+        if len(p) == 2:
+            np.add(v[p[0]], v[p[1]], out=y)
+        else:
+            y[...] = v[p[0]]
 
 
 class TaskSpaceMPC:
@@ -315,7 +358,7 @@ class TaskSpaceMPC:
         :class:`~vinespray.errors.SolverError` when the solve fails (unless ``check=False``).
         """
         t_start = time.perf_counter()
-        x0a, yra, theta = self._parse(x0, y_ref)
+        x0a, theta = self._parse(x0, y_ref)
         out = np.empty(self._slices[2].stop)
         out[:6] = x0a
         z = out[6:]
@@ -329,12 +372,13 @@ class TaskSpaceMPC:
         if viol.max() <= self.tol:
             for ax in self._axes:
                 ax.warm = None
-            return self._finish(out, yra, t_start, SolveStatus.OPTIMAL, 0, ())
-        return self._solve_constrained(out, viol, x0a, yra, t_start, warm_start, check)
+            return self._finish(out, theta, t_start, SolveStatus.OPTIMAL, 0, ())
+        return self._solve_constrained(out, viol, theta, t_start, warm_start, check)
 
     # -- internals -----------------------------------------------------------------------------
 
-    def _parse(self, x0: ArrayLike, y_ref: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def _parse(self, x0: ArrayLike, y_ref: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """``x0`` (6,) and ``theta = [x0, y_ref.ravel()]`` (6 + 2N,), a new array."""
         n = self.cfg.horizon
         try:
             x0a = np.asarray(x0, dtype=np.float64)
@@ -346,14 +390,18 @@ class TaskSpaceMPC:
         if yra.shape != (n, 2):
             raise MPCInputError(f"y_ref: shape {yra.shape}, expected ({n}, 2) for horizon {n}")
         theta = np.concatenate((x0a, yra.reshape(-1)))
-        if not np.isfinite(theta).all():
+        if not math.isfinite(theta @ theta):  # (cheaper than isfinite(theta).all())
             self._check_finite(theta)
-        return x0a, yra, theta
+        return x0a, theta
 
     @staticmethod
-    def _check_finite(theta: FloatArray) -> NoReturn:
-        """Raise :class:`MPCInputError` naming the first non-finite value of ``theta``."""
-        i = int(np.argmin(np.isfinite(theta)))
+    def _check_finite(theta: FloatArray) -> None:
+        """Raise :class:`MPCInputError` naming the first non-finite value of ``theta``, if any
+        (its squares may overflow without one)."""
+        finite = np.isfinite(theta)
+        if finite.all():
+            return
+        i = int(np.argmin(finite))
         where = f"x0[{i}]" if i < 6 else f"y_ref[{(i - 6) // 2}, {(i - 6) % 2}]"
         raise MPCInputError(f"{where} = {theta[i]}: must be finite")
 
@@ -378,8 +426,7 @@ class TaskSpaceMPC:
         self,
         out: FloatArray,
         viol: FloatArray,
-        x0: FloatArray,
-        y_ref: FloatArray,
+        theta: FloatArray,
         t_start: float,
         warm_start: bool,
         check: bool,
@@ -387,31 +434,34 @@ class TaskSpaceMPC:
         results: list[tuple[_Axis, ActiveSetResult]] = []
         status = SolveStatus.OPTIMAL
         iterations = 0
-        last = len(self._axes) - 1
-        for i, ax in enumerate(self._axes):
-            rows = ax.gather
-            # (Some axis is violated: the last one when no other was.)
-            if (results or i < last) and viol[ax.gather_z].max() <= self.tol:
+        axes = self._axes
+        # Some axis is violated: the first (x, the one usually violated) when no other was, so
+        # the axes are checked from the last.
+        for i in range(len(axes) - 1, -1, -1):
+            ax = axes[i]
+            if (results or i > 0) and viol[ax.gather_z].max() <= self.tol:
                 ax.warm = None
                 continue
-            guess = ax.warm_guess() if warm_start else None
-            res = ax.qp.solve(out[rows], guess=guess)
+            codes, sat, sat_side = ax.warm_start() if warm_start else ((), _EMPTY_I, _EMPTY_I)
+            rows = ax.gather
+            res = ax.qp.solve_codes(out[rows], codes, sat, sat_side)
             iterations += res.iterations
             if res.status is not SolveStatus.OPTIMAL:
                 status = res.status
             ax.warm = res if res.status is SolveStatus.OPTIMAL else None
             results.append((ax, res))
             out[rows] = res.v
-        self._outputs(out)
-        sol = self._finish(out, y_ref, t_start, status, iterations, results)
+            ax.write_outputs(out, res.v)
+        sol = self._finish(out, theta, t_start, status, iterations, results)
         if status is not SolveStatus.OPTIMAL:
             log.warning("MPC solve ended %s after %d iterations", status.value, iterations)
         if check and status is not SolveStatus.OPTIMAL:
+            n = self.cfg.horizon
             raise SolverError(
                 f"MPC solve failed: {status.value} after {iterations} iterations",
                 problem={
-                    "x0": x0.copy(),
-                    "y_ref": y_ref.copy(),
+                    "x0": theta[:6].copy(),
+                    "y_ref": theta[6:].reshape(n, 2).copy(),
                     "status": status.value,
                     "iterations": iterations,
                 },
@@ -421,7 +471,7 @@ class TaskSpaceMPC:
     def _finish(
         self,
         out: FloatArray,
-        y_ref: FloatArray,
+        theta: FloatArray,
         t_start: float,
         status: SolveStatus,
         iterations: int,
@@ -429,10 +479,6 @@ class TaskSpaceMPC:
     ) -> Solution:
         n = self.cfg.horizon
         xs, us, ys = self._slices
-        y = out[ys].reshape(n, 2)
-        z = out[6:]
-        e = y - y_ref
-        objective = float(self.cfg.w_track * np.vdot(e, e) + np.vdot(self._weight, z * z))
         slack_max = 0.0
         n_active = 0
         bounds = []
@@ -446,12 +492,12 @@ class TaskSpaceMPC:
         return Solution(
             u=out[us].reshape(n, 3),
             x=out[xs].reshape(n + 1, 6),
-            y=y,
+            y=out[ys].reshape(n, 2),
             status=status,
             iterations=iterations,
             solve_time_s=time.perf_counter() - t_start,
-            objective=objective,
             slack_max=slack_max,
             n_active=n_active,
             _bounds=tuple(bounds),
+            _criterion=(self.cfg.w_track, self._weight, out[6:], theta[6:]),
         )
