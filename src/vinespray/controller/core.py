@@ -156,8 +156,10 @@ class SprayController:
         self._tau = 0.0
         self._last_now: float | None = None
         self._plan_tau = 0.0
-        self._plan_x: list[list[float]] | None = None  # (N+1, 6) planned states, as lists
-        self._plan_u: list[list[float]] | None = None  # (N, 3) planned inputs (fast to index)
+        self._plan_x: FloatArray | None = None  # (N+1, 6) planned states
+        self._plan_u: FloatArray | None = None  # (N, 3) planned inputs
+        #: step k -> (x[k], u[k]) as lists, made when first needed (plain floats are fast to use)
+        self._plan_rows: dict[int, tuple[list[float], list[float]]] = {}
         self._next_mpc = 0.0
         self._mpc_failures = 0
         self._v_base_cmd = 0.0
@@ -180,8 +182,8 @@ class SprayController:
     @property
     def plan_states(self) -> list[list[float]] | None:
         """The current MPC plan's states ``x(0..N)`` (N+1 rows of
-        ``[p_Bx, p_Ax, p_Sz, v_Bx, v_Ax, v_Sz]``), or None before the first plan. Do not modify."""
-        return self._plan_x
+        ``[p_Bx, p_Ax, p_Sz, v_Bx, v_Ax, v_Sz]``, a fresh copy), or None before the first plan."""
+        return None if self._plan_x is None else self._plan_x.tolist()
 
     def request_stop(self, reason: str = "stop requested") -> None:
         """Stop safely and stay stopped until :meth:`resume` is called."""
@@ -276,7 +278,9 @@ class SprayController:
             self._next_mpc = self._tau + self._T
         late = self.real_time and elapsed > self._dt  # a solve must fit in one control period
         if ok and (not late or self._plan_x is None):  # late but nothing better to follow
-            self._plan_tau, self._plan_x, self._plan_u = self._tau, sol.x.tolist(), sol.u.tolist()
+            self._plan_tau = self._tau
+            self._plan_x, self._plan_u = np.array(sol.x, dtype=float), np.array(sol.u, dtype=float)
+            self._plan_rows.clear()
             if late:
                 self._set_degraded("MPC took longer than its step; using its late plan")
                 return
@@ -315,18 +319,24 @@ class SprayController:
             k_v, s_v = 0, 0.0
         else:
             s_v -= k_v * T
-        x = self._plan_x[k]
-        u = self._plan_u[k]
+        x, u = self._plan_row(k)
         h = 0.5 * s * s
         pos = [
             x[0] + x[3] * s + u[0] * h,
             x[1] + x[4] * s + u[1] * h,
             x[2] + x[5] * s + u[2] * h,
         ]
-        x = self._plan_x[k_v]
-        u = self._plan_u[k_v]
+        x, u = self._plan_row(k_v)
         vel = [x[3] + u[0] * s_v, x[4] + u[1] * s_v, x[5] + u[2] * s_v]
         return pos, vel
+
+    def _plan_row(self, k: int) -> tuple[list[float], list[float]]:
+        """The plan's state ``x[k]`` (6) and input ``u[k]`` (3) as lists (cached)."""
+        row = self._plan_rows.get(k)
+        if row is None:
+            assert self._plan_x is not None and self._plan_u is not None
+            row = self._plan_rows[k] = (self._plan_x[k].tolist(), self._plan_u[k].tolist())
+        return row
 
     def _record_plan_now(self) -> None:
         """Log the current plan's prediction for this instant (NaN when there is no plan)."""

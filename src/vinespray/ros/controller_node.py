@@ -263,7 +263,7 @@ class ControllerNode:
 
     def _publish_plan(self, now: float) -> None:
         plan = self.ctl.plan_states  # (N+1, 6) planned MPC states, or None
-        if not plan:
+        if plan is None:
             return
         x = [s[0] + s[1] - self.settings.odom_offset for s in plan]
         z = [s[2] for s in plan]
