@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import enum
 import math
+import operator
 from typing import NamedTuple
 
 import numpy as np
@@ -61,6 +62,7 @@ _EMPTY_I = np.zeros(0, dtype=np.intp)
 _EMPTY_F = np.zeros(0)
 _EMPTY_I.flags.writeable = False
 _EMPTY_F.flags.writeable = False
+_max = np.maximum.reduce  # an array's largest value (ndarray.max without its Python wrapper)
 
 
 class SolveStatus(enum.StrEnum):
@@ -111,6 +113,7 @@ class _Factor(NamedTuple):
     codes: Codes  # the set, in the order its rows are stored
     act: IntArray  # (k,) rows
     side: IntArray  # (k,)
+    side_list: list[int]  # the same, as Python ints
     bound: FloatArray  # (k,) the bound each row is held on
     rho: FloatArray  # (k,) L1 penalties of the rows
     rho_min: float  # their smallest (inf for none)
@@ -246,7 +249,15 @@ class DualActiveSet:
         self._factor_floats = 0
         self._ends: dict[Codes, Codes] = {}  # guess -> the set it ended on, where different
         self._no_factor = _Factor(
-            (), _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, math.inf, self.d[_EMPTY_I], np.zeros((0, 0))
+            (),
+            _EMPTY_I,
+            _EMPTY_I,
+            [],
+            _EMPTY_F,
+            _EMPTY_F,
+            math.inf,
+            self.d[_EMPTY_I],
+            np.zeros((0, 0)),
         )
 
     def codes(self, active: IntArray, side: IntArray) -> Codes:
@@ -322,7 +333,7 @@ class DualActiveSet:
         """The optimum if the active set ``codes`` is optimal as it stands (no row leaves or
         joins it), else ``None``."""
         st = self._consistent(v_unc, codes, _EMPTY_I, _EMPTY_I, strict=True)
-        if st is None or not self._start_violations(st).max() <= self.tol:
+        if st is None or not _max(self._start_violations(st)) <= self.tol:
             return None
         return self._result(st)
 
@@ -344,9 +355,13 @@ class DualActiveSet:
         if st is None:  # a dependent guess: start cold
             st = self._consistent(v_unc, (), _EMPTY_I, _EMPTY_I)
             assert st is not None
+        # The active rows are on their bounds to rounding: most often every row is within its
+        # bounds already (one operation less than masking them out first).
+        if _max(np.maximum(self.lo - st.v, st.v - self.hi)) <= tol:
+            return self._result(st)  # the guess is the optimum, solved exactly
         viol = self._start_violations(st)
         for attempt in range(rounds + 1):
-            if viol.size == 0 or viol.max() <= tol:
+            if _max(viol) <= tol:
                 return self._result(st)  # the guess is the optimum, solved exactly
             if attempt == rounds:
                 break
@@ -394,9 +409,10 @@ class DualActiveSet:
         chol, info = lapack.dpotrf(rows[:, act])
         if info != 0:
             return None
+        side = self._side_of[c]
         rho = self.rho[act]
         f = _Factor(
-            codes, act, self._side_of[c], self._bound[c], rho, min(rho.tolist()), rows, chol
+            codes, act, side, side.tolist(), self._bound[c], rho, min(rho.tolist()), rows, chol
         )
         self._factors[codes] = f
         self._factor_floats += rows.size
@@ -429,11 +445,11 @@ class DualActiveSet:
             mu, info = lapack.dpotrs(f.chol, f.bound - base[f.act])
             if info != 0:
                 return None
-            q = f.side * mu
-            ql = q.tolist()
+            ql = list(map(operator.mul, mu.tolist(), f.side_list))  # q = side * mu, in [0, rho]?
             if min(ql) >= 0.0 and max(ql) <= f.rho_min:  # all in range (the common case, cheap)
                 return _Start(f, mu, sat, sat_side, base + mu @ f.rows)
             # How far each multiplier is out of its range [0, rho] (<= 0 in range).
+            q = f.side * mu
             bad = np.maximum(-q, q - f.rho)
             j = int(bad.argmax())
             if bad[j] <= 0.0:

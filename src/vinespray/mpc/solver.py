@@ -49,6 +49,7 @@ _AXES = ((0, 1), (2,))  # channels (0 base x, 1 arm x, 2 spray z) of the x and t
 _DENSE_GAIN_MAX_ENTRIES = 600_000  # above this, per-axis input gains and a rollout
 _EMPTY_I = np.zeros(0, dtype=np.intp)
 _EMPTY_I.flags.writeable = False
+_max = np.maximum.reduce  # an array's largest value (ndarray.max without its Python wrapper)
 
 
 def _layout(n: int) -> tuple[slice, slice, slice]:
@@ -363,13 +364,13 @@ class TaskSpaceMPC:
         out[:6] = x0a
         z = out[6:]
         if self._dense:
-            np.matmul(self._gain, theta, out=z)
+            np.dot(self._gain, theta, out=z)
         else:
             for ax in self._axes:
                 out[ax.gather] = self._rollout_axis(ax, theta)
             self._outputs(out)
         viol = np.maximum(self._lo - z, z - self._hi)
-        if viol.max() <= self.tol:
+        if _max(viol) <= self.tol:
             for ax in self._axes:
                 ax.warm = None
             return self._finish(out, theta, t_start, SolveStatus.OPTIMAL, 0, ())
@@ -439,7 +440,7 @@ class TaskSpaceMPC:
         # the axes are checked from the last.
         for i in range(len(axes) - 1, -1, -1):
             ax = axes[i]
-            if (results or i > 0) and viol[ax.gather_z].max() <= self.tol:
+            if (results or i > 0) and _max(viol[ax.gather_z]) <= self.tol:
                 ax.warm = None
                 continue
             codes, sat, sat_side = ax.warm_start() if warm_start else ((), _EMPTY_I, _EMPTY_I)
