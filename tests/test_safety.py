@@ -208,3 +208,44 @@ def test_a_late_mpc_solve_degrades_only_under_real_time_deadlines(
         assert statuses[-1][0] is Status.DEGRADED  # following the previous plan, not stopped
     else:
         assert not degraded and all(s is Status.RUNNING for s, _ in statuses)
+
+
+class _BadTSC:
+    """The run's task-space controller with its joint velocities replaced by ``qdot``."""
+
+    def __init__(self, tsc: object, qdot: np.ndarray) -> None:
+        self._tsc, self._qdot, self.arm = tsc, qdot, tsc.arm  # type: ignore[attr-defined]
+
+    def track(self, *args: object, **kwargs: object) -> object:
+        res = self._tsc.track(*args, **kwargs)  # type: ignore[attr-defined]
+        return res._replace(qdot=self._qdot.copy())
+
+
+@pytest.mark.parametrize("bad", ["over_limit", "nan"])
+def test_the_last_guard_never_lets_a_bad_joint_command_through(short_row: Row, bad: str) -> None:
+    cfg = RunConfig(sim=SimConfig(plant="kinematic"))
+    arm, ctl, plant = build(cfg, short_row)
+    qdot = 3.0 * arm.qdot_max * np.array([1, -1, 1, -1, 1, -1, 1])
+    if bad == "nan":
+        qdot[2] = np.nan
+    dt = cfg.controller.control_dt
+    now = 0.0
+    for _ in range(50):  # settle into running first
+        q, _, p, v = plant.state()
+        cmd = ctl.step(Feedback(t=now, q=q, p_base=p, v_base=v), now=now)
+        plant.apply(cmd.v_base, cmd.qdot)
+        plant.advance(dt)
+        now += dt
+    previous = cmd.qdot
+    ctl.tsc = _BadTSC(ctl.tsc, qdot)
+    q, _, p, v = plant.state()
+    cmd = ctl.step(Feedback(t=now, q=q, p_base=p, v_base=v), now=now)
+    assert np.isfinite(cmd.qdot).all()
+    assert (np.abs(cmd.qdot) <= arm.qdot_max).all()
+    if bad == "over_limit":  # clipped to the speed limits, still running
+        np.testing.assert_array_equal(np.abs(cmd.qdot), arm.qdot_max)
+        assert cmd.status is Status.RUNNING
+    else:  # holds the last good command and stops safely
+        np.testing.assert_array_equal(cmd.qdot, previous)
+        assert cmd.status is Status.STOPPING and "non-finite" in cmd.reason
+        assert not cmd.pump

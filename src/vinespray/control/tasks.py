@@ -43,4 +43,6 @@ class PostureTask:
 
     def velocity(self, q: ArrayLike) -> FloatArray:
         """(7,) [rad/s] ``qdot_d = k_posture (q_d - q)``."""
-        return self.k_posture * (self.q_d - np.asarray(q, dtype=float))
+        qdot_d = self.q_d - np.asarray(q, dtype=float)
+        qdot_d *= self.k_posture
+        return qdot_d

@@ -17,6 +17,7 @@ from __future__ import annotations
 import bisect
 import logging
 import math
+import operator
 import time
 from dataclasses import dataclass, field
 
@@ -145,6 +146,8 @@ class SprayController:
         )
         self._qdot_max = np.asarray(self.arm.qdot_max, dtype=float)
         self._neg_qdot_max = -self._qdot_max
+        self._qdot_max_list: list[float] = self._qdot_max.tolist()
+        self._neg_qdot_max_list: list[float] = self._neg_qdot_max.tolist()
         self._dt = self.config.control_dt
         self._step_dt = self._dt
         self.info = StepInfo()
@@ -396,17 +399,23 @@ class SprayController:
         self, now: float, v_base: float, qdot: FloatArray, *, pump: bool
     ) -> Command:
         """Guard the command: finite, within velocity limits, base within its acceleration."""
+        q_list = qdot.tolist()
         # a sum of Python floats is not finite if any term is NaN or infinite
-        if not math.isfinite(v_base + sum(qdot.tolist())):
+        if not math.isfinite(v_base + sum(q_list)):
             self._latched = "computed a non-finite command"
             self._begin_stop(self._latched)
             v_base = self._v_base_cmd if math.isfinite(self._v_base_cmd) else 0.0
             qdot = np.where(np.isfinite(self._qdot_cmd), self._qdot_cmd, 0.0)
+            q_list = qdot.tolist()
             pump = False
         dv = self._a_base_max * self._step_dt
         v_prev = self._v_base_cmd
         v_base = min(max(v_base, v_prev - dv, -self._v_base_max), v_prev + dv, self._v_base_max)
-        qdot = np.minimum(np.maximum(qdot, self._neg_qdot_max), self._qdot_max)
+        if not (
+            all(map(operator.le, self._neg_qdot_max_list, q_list))
+            and all(map(operator.le, q_list, self._qdot_max_list))
+        ):  # (the task-space QP keeps within them: this is the last guard)
+            qdot = np.minimum(np.maximum(qdot, self._neg_qdot_max), self._qdot_max)
         self._v_base_cmd = v_base
         self._qdot_cmd = qdot
         return Command(
