@@ -104,6 +104,7 @@ class LawnmowerReference:
         self._edge_velocity = edges / np.diff(times)[:, None]
         self._x = np.ascontiguousarray(vertices[:, 0])
         self._z = np.ascontiguousarray(vertices[:, 1])
+        self._window_offsets: dict[tuple[int, float], FloatArray] = {}  # (n, dt) -> dt * (1..n)
         self._last_edge = vertices.shape[0] - 2
         for arr in (self.vertices, self.times, self.pump_on_edge, self.segment_of_edge):
             arr.setflags(write=False)
@@ -150,4 +151,12 @@ class LawnmowerReference:
     def window(self, t0: float, n: int, dt: float) -> FloatArray:
         """``(n, 2)`` [m] desired positions at ``t0 + dt * k`` [s] for ``k = 1..n`` (the MPC's
         ``y_ref`` over its horizon); held at the ends like :meth:`position`."""
-        return self.position(t0 + dt * np.arange(1, n + 1))
+        key = (n, dt)
+        offsets = self._window_offsets.get(key)
+        if offsets is None:
+            offsets = self._window_offsets[key] = dt * np.arange(1, n + 1)
+        ts = offsets + t0
+        out = np.empty((n, 2))
+        out[:, 0] = np.interp(ts, self.times, self._x)
+        out[:, 1] = np.interp(ts, self.times, self._z)
+        return out
