@@ -154,7 +154,8 @@ class LawnmowerReference:
         key = (n, dt)
         offsets = self._window_offsets.get(key)
         if offsets is None:
-            offsets = self._window_offsets[key] = dt * np.arange(1, n + 1)
+            offsets = dt * np.arange(1, n + 1, dtype=np.float64)
+            self._window_offsets[key] = offsets
         ts = offsets + t0
         out = np.empty((n, 2))
         out[:, 0] = np.interp(ts, self.times, self._x)
