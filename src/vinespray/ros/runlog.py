@@ -26,7 +26,7 @@ from vinespray.report.metrics import run_metrics, summary_stats
 from vinespray.report.trajectory import write_trajectory_csv
 from vinespray.robot import Gen3Sprayer
 from vinespray.row.model import Row
-from vinespray.sim.loop import LAYOUT, SimRun, fill_after_run, step_row
+from vinespray.sim.loop import STEP_LAYOUT, SimRun, fill_after_run, step_row
 from vinespray.sim.recorder import Recorder
 
 log = logging.getLogger(__name__)
@@ -54,7 +54,7 @@ class RunLog:
         self.arm = arm
         self.reference: LawnmowerReference = controller.reference  # type: ignore[assignment]
         capacity = int(1.3 * (self.reference.duration + 10.0) * config.controller.control_rate)
-        self._rec = Recorder(LAYOUT, capacity=capacity)
+        self._rec = Recorder(STEP_LAYOUT, capacity=capacity)
         self._timing = Recorder(TIMING, capacity=capacity)
         self.events: list[tuple[float, str, str]] = []
         self._last_status: tuple[str, str] | None = None

@@ -59,6 +59,10 @@ LAYOUT: dict[str, int] = {
     "tsc_ms": 1,  # [ms] wall time of the task-space step
     "manipulability": 1,  # of the 4D task Jacobian
 }
+#: the columns :func:`fill_after_run` derives after the run (not recorded in the loop)
+AFTER_RUN = ("ref_pump", "p_spray", "d_spray", "y_ref")
+#: the columns recorded each control step (:func:`step_row`), in :data:`LAYOUT` order
+STEP_LAYOUT: dict[str, int] = {k: w for k, w in LAYOUT.items() if k not in AFTER_RUN}
 
 
 @dataclass
@@ -93,9 +97,8 @@ def step_row(
     v_base: float,
     p_base_meas: float,
 ) -> list[float]:
-    """One :data:`LAYOUT` row for the step at ``t`` [s]: the robot's state (``q`` (7), base
-    position and speed), the command and the controller's diagnostics. ``ref_pump``,
-    ``p_spray``, ``d_spray`` and ``y_ref`` are left 0 for :func:`fill_after_run`."""
+    """One :data:`STEP_LAYOUT` row for the step at ``t`` [s]: the robot's state (``q`` (7), base
+    position and speed), the command and the controller's diagnostics."""
     info = ctl.info
     p_meas = info.p_world_spray
     return [
@@ -108,22 +111,13 @@ def step_row(
         cmd.v_base,
         *cmd.qdot.tolist(),
         float(cmd.pump),
-        0.0,  # ref_pump
         float(STATUS_CODES[cmd.status]),
-        0.0,  # p_spray (3) and d_spray (3)
-        0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
         p_meas[0],
         p_meas[1],
         p_meas[2],
         info.roll,
         info.p_star[0],
         info.p_star[1],
-        0.0,  # y_ref (2)
-        0.0,
         info.p_base_plan,
         info.p_arm_x_plan,
         float(info.mpc_solved),
@@ -137,10 +131,12 @@ def step_row(
 def fill_after_run(
     columns: dict[str, FloatArray], *, arm: Gen3Sprayer, reference: LawnmowerReference
 ) -> None:
-    """Fill the columns derived after a run, off the control loop: the spray frame's world pose
-    ``p_spray``/``d_spray`` from the logged ``q`` and ``p_base`` (NaN where they are not finite),
-    and the reference ``y_ref``/``ref_pump`` at the logged ``tau``."""
-    p_world, d_world = columns["p_spray"], columns["d_spray"]
+    """Add the columns derived after a run, off the control loop (:data:`AFTER_RUN`) to the
+    recorded :data:`STEP_LAYOUT` columns, and put them all in :data:`LAYOUT` order: the spray
+    frame's world pose ``p_spray``/``d_spray`` from the logged ``q`` and ``p_base`` (NaN where
+    they are not finite), and the reference ``y_ref``/``ref_pump`` at the logged ``tau``."""
+    n = columns["t"].shape[0]
+    p_world, d_world = np.empty((n, 3)), np.empty((n, 3))
     finite = np.isfinite(columns["q"]).all(axis=1) & np.isfinite(columns["p_base"])
     for i, q in enumerate(columns["q"]):
         if finite[i]:
@@ -149,8 +145,15 @@ def fill_after_run(
     p_world[:, 0] += columns["p_base"]
     p_world[~finite] = math.nan
     d_world[~finite] = math.nan
-    columns["y_ref"][:] = reference.position(columns["tau"])
-    columns["ref_pump"][:] = reference.pump(columns["tau"])
+    derived = {
+        "p_spray": p_world,
+        "d_spray": d_world,
+        "y_ref": reference.position(columns["tau"]),
+        "ref_pump": np.asarray(reference.pump(columns["tau"]), dtype=float).reshape(n),
+    }
+    ordered = {name: derived[name] if name in AFTER_RUN else columns[name] for name in LAYOUT}
+    columns.clear()
+    columns.update(ordered)
 
 
 def build(config: RunConfig, row: Row) -> tuple[Gen3Sprayer, SprayController, Plant]:
@@ -221,7 +224,7 @@ def run_closed_loop(
     sensors = Sensors(sim.sensors, faults, rng=np.random.default_rng(sim.seed))
     horizon = ref.duration + config.controller.tail
     max_t = sim.max_duration or 3.0 * horizon + 30.0
-    rec = Recorder(LAYOUT, capacity=int(1.3 * horizon / dt) + 64)
+    rec = Recorder(STEP_LAYOUT, capacity=int(1.3 * horizon / dt) + 64)
     latency_steps = round(sim.sensors.latency / dt)
     pending: deque[Command] = deque()
     events: list[tuple[float, str, str]] = []
@@ -231,6 +234,7 @@ def run_closed_loop(
         for f in sim.faults
         if f.kind == "stop"
     ]
+    pushes = any(f.kind == "push" for f in sim.faults)  # else the plant is never pushed
     last_status = (ctl.status, ctl.reason)
     next_progress = 1.0
     zero = np.zeros(7)
@@ -246,8 +250,9 @@ def run_closed_loop(
                 ctl.resume()
                 event[1] = None
         fb = sensors.read(t, q, p_base, v_base)
-        push = faults.active("push", t)
-        plant.push(push.magnitude if push else 0.0)
+        if pushes:
+            push = faults.active("push", t)
+            plant.push(push.magnitude if push else 0.0)
         cmd = ctl.step(fb, now=t)
         pending.append(cmd)
         sent = pending.popleft() if len(pending) > latency_steps else None
