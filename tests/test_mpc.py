@@ -549,3 +549,87 @@ def test_solution_metadata() -> None:
     assert sol.dual_u.shape == (8, 3) and sol.dual_x.shape == (8, 6)
     assert not sol.active_u.any() and not sol.dual_x.any()
     assert mpc.horizon == 8
+
+
+# -- remembered active sets -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("tight", [False, True])
+def test_remembered_active_sets_never_change_the_result(
+    monkeypatch: pytest.MonkeyPatch, tight: bool
+) -> None:
+    """The active-set solver keeps factors of the sets it met and, per guess, the set that guess
+    ended on, which it tries first next time. Random QPs sharing ``D``, warm started from a few
+    recurring guesses (so remembered ends are tried, kept and refused), each equal a cold solve
+    by a solver without memory; also with memory limits that forget at every solve."""
+    from vinespray.mpc import active_set
+
+    if tight:
+        monkeypatch.setattr(active_set, "_FACTOR_FLOATS", 1)
+        monkeypatch.setattr(active_set, "_REMEMBERED_GUESSES", 1)
+    tried = {"kept": 0, "refused": 0}
+    as_is = active_set.DualActiveSet._solve_as_is
+
+    def counted(self: Any, v_unc: np.ndarray, codes: tuple[int, ...]) -> Any:
+        res = as_is(self, v_unc, codes)
+        tried["kept" if res is not None else "refused"] += 1
+        return res
+
+    monkeypatch.setattr(active_set.DualActiveSet, "_solve_as_is", counted)
+    rng = np.random.default_rng(7)
+    n, m = 24, 20
+    s = rng.normal(size=(m, n))
+    a = rng.normal(size=(n, n))
+    d = s @ np.linalg.solve(a @ a.T + np.eye(n), s.T)  # S H^-1 S', positive definite: feasible
+    lo, hi = np.full(m, -1.0), np.full(m, 1.0)
+    lo[::7], hi[::7] = -INF, INF  # some free rows
+    rho = np.where(np.arange(m) % 3 == 0, 50.0, INF)  # some soft rows
+    centres = [rng.normal(scale=1.5, size=m) for _ in range(3)]
+    # The guesses: the optimal sets at the centres (each wrong for the other two), and none.
+    guesses = [active_set.DualActiveSet(d, lo, hi, rho).solve(c).codes or () for c in centres]
+    assert all(guesses) and len(set(guesses)) == 3
+    guesses.append(())
+    qp = active_set.DualActiveSet(d, lo, hi, rho)
+    for _ in range(2):
+        for centre in centres:
+            for guess in guesses:
+                for _ in range(2):  # (the second time, the guess's remembered end is this one's)
+                    v_unc = centre + rng.normal(scale=0.02, size=m)
+                    res = qp.solve(v_unc, guess)
+                    ref = active_set.DualActiveSet(d, lo, hi, rho).solve(v_unc)
+                    assert res.status is ref.status is active_set.SolveStatus.OPTIMAL
+                    np.testing.assert_allclose(res.v, ref.v, atol=1e-9, rtol=0)
+                    assert res.codes == ref.codes
+    assert tried["kept"] > 0 and tried["refused"] > 0
+    if tight:
+        assert len(qp._ends) <= 1 and len(qp._factors) == 1
+
+
+def test_reset_forgets_everything_a_solve_depends_on() -> None:
+    """After :meth:`reset` the solver repeats a fresh solver's closed loop exactly."""
+    cfg = MPCConfig.figure5("a", horizon=40)
+    mpc = TaskSpaceMPC(cfg)
+    first = closed_loop(mpc, 60, warm=True)
+    assert sum(s.n_active > 0 for s in first) >= 10
+    qp = mpc._axes[0].qp
+    assert qp._factors
+    mpc.reset()
+    assert all(ax.warm is None and not ax.qp._factors and not ax.qp._ends for ax in mpc._axes)
+    again = closed_loop(mpc, 60, warm=True)
+    fresh = closed_loop(TaskSpaceMPC(cfg), 60, warm=True)
+    for a, b, c in zip(first, again, fresh, strict=True):
+        np.testing.assert_array_equal(a.x, b.x)
+        np.testing.assert_array_equal(b.x, c.x)
+        assert b.iterations == c.iterations and b.n_active == c.n_active
+
+
+def test_hard_multipliers_above_the_soft_penalty() -> None:
+    """A small state penalty: an input bound's multiplier exceeds it while a state bound is
+    active (not softened) in the same set, so the multipliers' range is checked row by row;
+    still the independent L1-softened QP's solution."""
+    rng = np.random.default_rng(4)
+    cfg = MPCConfig(horizon=20, state_penalty=100.0)
+    x0, y_ref = random_problem(rng, 20, cfg.dt, "edge")
+    sol = assert_matches_reference(cfg, x0, y_ref, soft=True)
+    assert np.abs(sol.dual_u).max() > cfg.state_penalty
+    assert np.any(np.abs(sol.active_x) == 1)

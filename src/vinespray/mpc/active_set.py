@@ -97,8 +97,9 @@ class ActiveSetResult(NamedTuple):
 
 
 class Guess(NamedTuple):
-    """A guessed active set: ``active`` rows on ``side`` (+1 lower, -1 upper) and
-    ``saturated`` soft rows beyond their bound on ``saturated_side``; all (k,) int arrays."""
+    """A guessed active set, for inspection (:meth:`DualActiveSet.solve` takes it as codes):
+    ``active`` rows on ``side`` (+1 lower, -1 upper) and ``saturated`` soft rows beyond their
+    bound on ``saturated_side``; all (k,) int arrays."""
 
     active: IntArray
     side: IntArray
@@ -274,29 +275,16 @@ class DualActiveSet:
 
     # -- the method ----------------------------------------------------------------------------
 
+    def forget(self) -> None:
+        """Forget the remembered factors and where guesses ended (they only save work)."""
+        self._factors.clear()
+        self._factor_floats = 0
+        self._ends.clear()
+
     def solve(
         self,
         v_unc: FloatArray,
-        *,
-        guess: Guess | None = None,
-        rounds: int = 3,
-    ) -> ActiveSetResult:
-        """Solve for the outputs at the unconstrained optimum ``v_unc`` (m,), optionally warm
-        started from a ``guess`` of the active and saturated sets (see :meth:`solve_codes`)."""
-        if guess is None:
-            return self.solve_codes(v_unc, (), rounds=rounds)
-        return self.solve_codes(
-            v_unc,
-            self.codes(guess.active, guess.side),
-            guess.saturated,
-            guess.saturated_side,
-            rounds=rounds,
-        )
-
-    def solve_codes(
-        self,
-        v_unc: FloatArray,
-        codes: Codes,
+        codes: Codes = (),
         saturated: IntArray = _EMPTY_I,
         saturated_side: IntArray = _EMPTY_I,
         *,
@@ -309,7 +297,8 @@ class DualActiveSet:
         The guess is solved exactly; then up to ``rounds`` times every violated row joins it at
         once (rows with out-of-range multipliers leave it). If that has not found the optimum,
         the dual active-set iterations finish from the last consistent guess. A guess (without
-        saturated rows) seen before first tries the set it ended on then.
+        saturated rows) seen before first tries the set it ended on then. Without a guess
+        (``codes`` empty, nothing saturated) it starts cold.
         """
         if not codes or saturated.size:
             return self._solve(v_unc, codes, saturated, saturated_side, rounds)
@@ -349,7 +338,7 @@ class DualActiveSet:
     def _solve(
         self, v_unc: FloatArray, codes: Codes, sat: IntArray, sat_side: IntArray, rounds: int
     ) -> ActiveSetResult:
-        """:meth:`solve_codes` without the remembered ends."""
+        """:meth:`solve` without the remembered ends."""
         tol = self.tol
         st = self._consistent(v_unc, codes, sat, sat_side)
         if st is None:  # a dependent guess: start cold
@@ -442,9 +431,7 @@ class DualActiveSet:
             if f is None:
                 return None
             # Row i is held on its lower (side +1) or upper (side -1) bound: D[A, A] mu = rhs.
-            mu, info = lapack.dpotrs(f.chol, f.bound - base[f.act])
-            if info != 0:
-                return None
+            mu = lapack.dpotrs(f.chol, f.bound - base[f.act])[0]
             ql = list(map(operator.mul, mu.tolist(), f.side_list))  # q = side * mu, in [0, rho]?
             if min(ql) >= 0.0 and max(ql) <= f.rho_min:  # all in range (the common case, cheap)
                 return _Start(f, mu, sat, sat_side, base + mu @ f.rows)

@@ -14,7 +14,9 @@ whole trajectory) and the bounded rows' response to their multipliers, ``D = S H
 precomputed. A solve computes the unconstrained trajectory and checks every bound; in the common
 case nothing is violated and that is the exact answer. Otherwise the dual active-set method of
 :mod:`vinespray.mpc.active_set` runs on the axis that needs it, warm started from the previous
-solve's active set shifted by one step, and ends with an exact solve on the final active set.
+solve's active set shifted by one step, and ends with an exact solve on the final active set. In
+the closed loop that guess (or the set the same guess ended on before, which the solver
+remembers with the factors of recent sets) is usually the optimum: one triangular solve.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import scipy.linalg
@@ -105,11 +107,9 @@ class Solution:
     solve_time_s: float
     slack_max: float
     n_active: int
-    _bounds: tuple[tuple[IntArray, ActiveSetResult], ...] = field(default=(), repr=False)
     # (W_y, weights of out[6:] squared, out[6:], y_ref.ravel()): what the objective needs
-    _criterion: tuple[float, FloatArray, FloatArray, FloatArray] | None = field(
-        default=None, repr=False
-    )
+    _criterion: tuple[float, FloatArray, FloatArray, FloatArray] = field(repr=False)
+    _bounds: tuple[tuple[IntArray, ActiveSetResult], ...] = field(default=(), repr=False)
 
     @property
     def found(self) -> bool:
@@ -119,8 +119,6 @@ class Solution:
     @cached_property
     def objective(self) -> float:
         """The criterion of eq. 8 (without the penalty of softened state bounds)."""
-        if self._criterion is None:
-            raise AttributeError("objective: this Solution was built without its criterion")
         w_track, weight, z, y_ref = self._criterion
         e = self.y.reshape(-1) - y_ref
         return float(w_track * np.vdot(e, e) + np.vdot(weight, z * z))
@@ -296,8 +294,9 @@ class TaskSpaceMPC:
     """The paper's task-space MPC for one configuration; keep it and call :meth:`solve`.
 
     Construction factors the QP once (``O(N^3)``; for ``N = 400`` about a second and ~60 MB).
-    :meth:`solve` is cheap and warm starts from the previous solve (call :meth:`reset` to forget
-    it; a stale warm start only costs iterations, never accuracy).
+    :meth:`solve` is cheap and warm starts from the previous solve; it also keeps the factors of
+    recently met active sets (at most ~8 MB per axis). Call :meth:`reset` to forget both; a stale
+    warm start or memory only costs work, never accuracy.
 
     A failed solve (iteration limit, numerical trouble, or an infeasible problem when the state
     bounds are hard) raises :class:`~vinespray.errors.SolverError` whose ``problem`` holds
@@ -345,9 +344,11 @@ class TaskSpaceMPC:
         return self.cfg.horizon
 
     def reset(self) -> None:
-        """Forget the warm start."""
+        """Forget the warm start and the active sets remembered from earlier solves (which only
+        save work: the solutions do not depend on them)."""
         for ax in self._axes:
             ax.warm = None
+            ax.qp.forget()
 
     def solve(
         self, x0: ArrayLike, y_ref: ArrayLike, *, warm_start: bool = True, check: bool = True
@@ -391,18 +392,14 @@ class TaskSpaceMPC:
         if yra.shape != (n, 2):
             raise MPCInputError(f"y_ref: shape {yra.shape}, expected ({n}, 2) for horizon {n}")
         theta = np.concatenate((x0a, yra.reshape(-1)))
-        if not math.isfinite(theta @ theta):  # (cheaper than isfinite(theta).all())
+        if not np.isfinite(theta).all():
             self._check_finite(theta)
         return x0a, theta
 
     @staticmethod
-    def _check_finite(theta: FloatArray) -> None:
-        """Raise :class:`MPCInputError` naming the first non-finite value of ``theta``, if any
-        (its squares may overflow without one)."""
-        finite = np.isfinite(theta)
-        if finite.all():
-            return
-        i = int(np.argmin(finite))
+    def _check_finite(theta: FloatArray) -> NoReturn:
+        """Raise :class:`MPCInputError` naming the first non-finite value of ``theta``."""
+        i = int(np.argmin(np.isfinite(theta)))
         where = f"x0[{i}]" if i < 6 else f"y_ref[{(i - 6) // 2}, {(i - 6) % 2}]"
         raise MPCInputError(f"{where} = {theta[i]}: must be finite")
 
@@ -445,7 +442,7 @@ class TaskSpaceMPC:
                 continue
             codes, sat, sat_side = ax.warm_start() if warm_start else ((), _EMPTY_I, _EMPTY_I)
             rows = ax.gather
-            res = ax.qp.solve_codes(out[rows], codes, sat, sat_side)
+            res = ax.qp.solve(out[rows], codes, sat, sat_side)
             iterations += res.iterations
             if res.status is not SolveStatus.OPTIMAL:
                 status = res.status
