@@ -71,6 +71,11 @@ class ControllerNode:
         self.row = load_row(settings.row)
         self.config = load_run_config(settings.config, settings.preset)
         self.arm, self.ctl, _ = build(self.config, self.row)
+        # on the wall clock (a robot) a solve longer than a control period is late; on simulated
+        # time (/use_sim_time) the configuration decides, as in the in-process simulator
+        self.ctl.real_time = self.config.sim.real_time_deadlines or not bool(
+            rospy.get_param("/use_sim_time", False)
+        )
         self.dt = self.config.controller.control_dt
         self.timeout = self.config.controller.safety.feedback_timeout
         self.canopy_y = self.config.robot.canopy_y
@@ -305,7 +310,8 @@ def main(argv: list[str]) -> int:
     threading.Thread(target=node.watchdog, name="clock-watchdog", daemon=True).start()
     rospy.loginfo(
         f"spraying {node.row.name or node.settings.row} at {1 / node.dt:.0f} Hz "
-        f"(reference {node.runlog.reference.duration:.1f} s)"
+        f"(reference {node.runlog.reference.duration:.1f} s; MPC deadline "
+        f"{'on' if node.ctl.real_time else 'off: simulated time waits for it'})"
     )
     rospy.spin()
     return 0
