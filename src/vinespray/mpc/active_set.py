@@ -43,7 +43,8 @@ from __future__ import annotations
 import enum
 import math
 import operator
-from typing import NamedTuple
+from collections import OrderedDict
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,6 +58,7 @@ _DEPENDENT = 1e-11  # a row whose Schur complement is below this fraction of D_p
 _POLISHES = 5  # exact re-solves of the final active set before giving up
 _SINGLE_DROPS = 3  # passes of a guess that drop one row before all out-of-range rows go
 _FACTOR_FLOATS = 1_000_000  # remembered factors: at most this many floats of D's rows (8 MB)
+_KEEP_FLOATS = 4096  # ... and only sets with at most this many (large sets rarely come back)
 _REMEMBERED_GUESSES = 4096  # guess -> the set it ended on, at most this many
 _EMPTY_I = np.zeros(0, dtype=np.intp)
 _EMPTY_F = np.zeros(0)
@@ -107,23 +109,39 @@ class Guess(NamedTuple):
     saturated_side: IntArray
 
 
-class _Factor(NamedTuple):
-    """An active set and the factor of its block of ``D``, kept by the solver and shared by
-    every solve that meets the same set: its arrays are never written."""
+class _Set:
+    """An active set and what solving it needs, kept by the solver and shared by every solve
+    that meets the same set (``kept``): its arrays are then never written. ``chol``, the upper
+    Cholesky factor of ``D[act, act]`` (k, k), is computed by the set's first solve."""
 
-    codes: Codes  # the set, in the order its rows are stored
-    act: IntArray  # (k,) rows
-    side: IntArray  # (k,)
-    side_list: list[int]  # the same, as Python ints
-    bound: FloatArray  # (k,) the bound each row is held on
-    rho: FloatArray  # (k,) L1 penalties of the rows
-    rho_min: float  # their smallest (inf for none)
-    rows: FloatArray  # (k, m) D[act]
-    chol: FloatArray  # (k, k) upper Cholesky factor of D[act, act]
+    __slots__ = (
+        "act", "bound", "chol", "codes", "kept", "rho", "rho_min", "rows", "side", "side_list",
+    )  # fmt: skip
+
+    def __init__(
+        self,
+        codes: Codes,
+        act: IntArray,
+        side: IntArray,
+        bound: FloatArray,
+        rho: FloatArray,
+        rows: FloatArray,
+        chol: FloatArray | None = None,
+    ) -> None:
+        self.codes = codes  # the set, in the order its rows are stored
+        self.act = act  # (k,) rows
+        self.side = side  # (k,)
+        self.side_list: list[int] = side.tolist()  # the same, as Python ints
+        self.bound = bound  # (k,) the bound each row is held on
+        self.rho = rho  # (k,) L1 penalties of the rows
+        self.rho_min = min(rho.tolist(), default=math.inf)  # their smallest
+        self.rows = rows  # (k, m) D[act]
+        self.chol = chol
+        self.kept = False
 
 
 class _Start(NamedTuple):
-    f: _Factor  # the active set
+    f: _Set  # the active set
     mu: FloatArray  # (k,) its multipliers
     sat: IntArray
     sat_side: IntArray
@@ -246,20 +264,11 @@ class DualActiveSet:
         self._bound = np.concatenate((self.hi, self.lo))  # per code: the bound it holds
         self._row_of = np.concatenate((np.arange(m), np.arange(m))).astype(np.intp)
         self._side_of = np.repeat(np.array([-1, 1], dtype=np.intp), m)
-        self._factors: dict[Codes, _Factor] = {}  # oldest first
+        # Oldest first (an OrderedDict forgets its oldest in O(1), a dict does not).
+        self._factors: OrderedDict[Codes, _Set] = OrderedDict()
         self._factor_floats = 0
-        self._ends: dict[Codes, Codes] = {}  # guess -> the set it ended on, where different
-        self._no_factor = _Factor(
-            (),
-            _EMPTY_I,
-            _EMPTY_I,
-            [],
-            _EMPTY_F,
-            _EMPTY_F,
-            math.inf,
-            self.d[_EMPTY_I],
-            np.zeros((0, 0)),
-        )
+        self._ends: OrderedDict[Codes, Codes] = OrderedDict()  # guess -> where it ended
+        self._no_factor = _Set((), _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, self.d[_EMPTY_I])
 
     def codes(self, active: IntArray, side: IntArray) -> Codes:
         """The active set ``active``, ``side`` (k,) as ascending codes."""
@@ -312,7 +321,7 @@ class DualActiveSet:
         if res.status is SolveStatus.OPTIMAL and ended and not res.saturated.size:
             if ended != codes:
                 if end is None and len(self._ends) >= _REMEMBERED_GUESSES:
-                    del self._ends[next(iter(self._ends))]
+                    self._ends.popitem(last=False)
                 self._ends[codes] = ended
             elif end is not None:
                 del self._ends[codes]
@@ -332,7 +341,7 @@ class DualActiveSet:
         mu_sat = st.sat_side * self.rho[st.sat] if st.sat.size else _EMPTY_F
         return ActiveSetResult(
             SolveStatus.OPTIMAL, 0, f.act, f.side, st.mu, st.sat, st.sat_side, mu_sat, st.v,
-            f.codes,
+            tuple(sorted(f.codes)),
         )  # fmt: skip
 
     def _solve(
@@ -371,7 +380,8 @@ class DualActiveSet:
                 break
             st = grown
             viol = self._start_violations(st)
-        self._act.load(st, _inverse_from_cholesky(st.f.chol) if st.f.codes else np.zeros((0, 0)))
+        chol = st.f.chol
+        self._act.load(st, _inverse_from_cholesky(chol) if chol is not None else np.zeros((0, 0)))
         sat_map = dict(zip(st.sat.tolist(), st.sat_side.tolist(), strict=True))
         status, iterations, v = self._iterate(v_unc, st.v, viol, sat_map)
         a = self._act
@@ -386,28 +396,26 @@ class DualActiveSet:
 
     # -- guessed active sets, solved exactly ----------------------------------------------------
 
-    def _factor(self, codes: Codes) -> _Factor | None:
-        """The factor of the active set ``codes`` (k >= 1): kept, or computed now and kept (the
-        oldest go beyond a memory budget). ``None`` if its rows are dependent."""
+    def _factor(self, codes: Codes, rows: FloatArray | None = None) -> _Set:
+        """The active set ``codes`` (k >= 1): kept, or made now and kept if it is small (the
+        oldest go beyond a memory budget). ``rows``: ``D``'s rows of the set in that order if
+        the caller has them at hand (a large ``D`` is mostly out of the CPU's caches), kept as
+        they are."""
         f = self._factors.get(codes)
         if f is not None:
             return f
         c = np.array(codes, dtype=np.intp)
         act = self._row_of[c]
-        rows = self.d[act]
-        chol, info = lapack.dpotrf(rows[:, act])
-        if info != 0:
-            return None
-        side = self._side_of[c]
-        rho = self.rho[act]
-        f = _Factor(
-            codes, act, side, side.tolist(), self._bound[c], rho, min(rho.tolist()), rows, chol
-        )
+        if rows is None:
+            rows = self.d[act]
+        f = _Set(codes, act, self._side_of[c], self._bound[c], self.rho[act], rows)
+        if rows.size > _KEEP_FLOATS:
+            return f
+        f.kept = True
         self._factors[codes] = f
         self._factor_floats += rows.size
         while self._factor_floats > _FACTOR_FLOATS and len(self._factors) > 1:
-            oldest = next(iter(self._factors))
-            self._factor_floats -= self._factors.pop(oldest).rows.size
+            self._factor_floats -= self._factors.popitem(last=False)[1].rows.size
         return f
 
     def _consistent(
@@ -418,20 +426,30 @@ class DualActiveSet:
         sat_side: IntArray,
         *,
         strict: bool = False,
+        rows: FloatArray | None = None,
     ) -> _Start | None:
         """Solve a guessed active set exactly; rows whose multiplier is out of range leave it (to
         inactive, or saturated) until the rest is consistent (``strict``: ``None`` instead).
-        ``None`` when the guess holds dependent rows (``D[A, A]`` not positive definite). Rows
-        leave in place, so ascending codes stay ascending."""
+        ``None`` when the guess holds dependent rows (``D[A, A]`` not positive definite).
+        ``rows``: see :meth:`_factor`. The sets left after rows leave are not kept: they are
+        worked on in place (in a copy of the guess's arrays if that set is kept)."""
         d, rho = self.d, self.rho
         base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
+        if not codes:
+            return _Start(self._no_factor, _EMPTY_F, sat, sat_side, base.copy())
+        f = self._factor(codes, rows)
+        work: list[NDArray[Any]] | None = None  # act, side, bound, rho, rows of f, once copied
         passes = 0
-        while codes:
-            f = self._factor(codes)
-            if f is None:
-                return None
+        while True:
             # Row i is held on its lower (side +1) or upper (side -1) bound: D[A, A] mu = rhs.
-            mu = lapack.dpotrs(f.chol, f.bound - base[f.act])[0]
+            rhs = f.bound - base[f.act]
+            if f.chol is None:
+                chol, mu, info = lapack.dposv(f.rows[:, f.act], rhs)
+                if info != 0:
+                    return None
+                f.chol = chol
+            else:
+                mu = lapack.dpotrs(f.chol, rhs)[0]
             ql = list(map(operator.mul, mu.tolist(), f.side_list))  # q = side * mu, in [0, rho]?
             if min(ql) >= 0.0 and max(ql) <= f.rho_min:  # all in range (the common case, cheap)
                 return _Start(f, mu, sat, sat_side, base + mu @ f.rows)
@@ -451,15 +469,32 @@ class DualActiveSet:
                     sat = np.append(sat, f.act[j])
                     sat_side = np.append(sat_side, f.side[j])
                     base = base + (f.side[j] * f.rho[j]) * f.rows[j]
-                codes = codes[:j] + codes[j + 1 :]
-                continue
-            high = q > f.rho
-            if high.any():
-                sat = np.concatenate((sat, f.act[high]))
-                sat_side = np.concatenate((sat_side, f.side[high]))
-                base = base + (f.side[high] * f.rho[high]) @ f.rows[high]
-            codes = tuple(c for c, ok in zip(codes, (bad <= 0.0).tolist(), strict=True) if ok)
-        return _Start(self._no_factor, _EMPTY_F, sat, sat_side, base.copy())
+                if work is None:
+                    work = [f.act, f.side, f.bound, f.rho, f.rows]
+                    if f.kept:  # (shared)
+                        work = [arr.copy() for arr in work]
+                # Row j leaves: the last row takes its place.
+                last = len(f.codes) - 1
+                for arr in work:
+                    arr[j] = arr[last]
+                codes = (
+                    f.codes[:j] + f.codes[last:] + f.codes[j + 1 : last]
+                    if j < last
+                    else f.codes[:last]
+                )
+                work = [arr[:last] for arr in work]
+            else:
+                high = q > f.rho
+                if high.any():
+                    sat = np.concatenate((sat, f.act[high]))
+                    sat_side = np.concatenate((sat_side, f.side[high]))
+                    base = base + (f.side[high] * f.rho[high]) @ f.rows[high]
+                keep = bad <= 0.0
+                codes = tuple(c for c, ok in zip(f.codes, keep.tolist(), strict=True) if ok)
+                work = [f.act[keep], f.side[keep], f.bound[keep], f.rho[keep], f.rows[keep]]
+            if not codes:
+                return _Start(self._no_factor, _EMPTY_F, sat, sat_side, base.copy())
+            f = _Set(codes, *work)
 
     def _start_violations(self, st: _Start) -> FloatArray:
         viol = np.maximum(self.lo - st.v, st.v - self.hi)
@@ -575,14 +610,16 @@ class DualActiveSet:
         s_side = np.fromiter(sat.values(), dtype=np.intp, count=len(sat))
         # (In the kept rows' order, so that the kept inverse fits an unchanged set.)
         codes = tuple((act.idx[:k] + self.m * (act.side[:k] > 0)).tolist())
-        st = self._consistent(v_unc, codes, s_idx, s_side)
+        rows = None if codes in self._factors else act.rows[:k].copy()
+        st = self._consistent(v_unc, codes, s_idx, s_side, rows=rows)
         if st is None:
             return self._refine(v_unc, sat)
         viol = self._start_violations(st)
         ok = bool(viol.size == 0 or viol.max() <= self.tol)
         changed = st.f.act.size != k or st.sat.size != s_idx.size
         if changed or not ok:
-            inv = _inverse_from_cholesky(st.f.chol) if st.f.act.size else np.zeros((0, 0))
+            chol = st.f.chol
+            inv = _inverse_from_cholesky(chol) if chol is not None else np.zeros((0, 0))
         else:
             inv = act.inv
         act.load(st, inv)
