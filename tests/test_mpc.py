@@ -558,14 +558,13 @@ def test_solution_metadata() -> None:
 def test_remembered_active_sets_never_change_the_result(
     monkeypatch: pytest.MonkeyPatch, tight: bool
 ) -> None:
-    """The active-set solver keeps factors of the sets it met and, per guess, the set that guess
-    ended on, which it tries first next time. Random QPs sharing ``D``, warm started from a few
-    recurring guesses (so remembered ends are tried, kept and refused), each equal a cold solve
-    by a solver without memory; also with memory limits that forget at every solve."""
+    """The active-set solver remembers, per guess, the set that guess ended on, which it tries
+    first next time. Random QPs sharing ``D``, warm started from a few recurring guesses (so
+    remembered ends are tried, taken and refused), each equal a cold solve by a solver without
+    memory; also when it remembers one guess only (forgetting at almost every solve)."""
     from vinespray.mpc import active_set
 
     if tight:
-        monkeypatch.setattr(active_set, "_FACTOR_FLOATS", 1)
         monkeypatch.setattr(active_set, "_REMEMBERED_GUESSES", 1)
     tried = {"kept": 0, "refused": 0}
     as_is = active_set.DualActiveSet._solve_as_is
@@ -601,8 +600,7 @@ def test_remembered_active_sets_never_change_the_result(
                     np.testing.assert_allclose(res.v, ref.v, atol=1e-9, rtol=0)
                     assert res.codes == ref.codes
     assert tried["kept"] > 0 and tried["refused"] > 0
-    if tight:
-        assert len(qp._ends) <= 1 and len(qp._factors) == 1
+    assert len(qp._ends) == 1 if tight else len(qp._ends) > 1
 
 
 def test_reset_forgets_everything_a_solve_depends_on() -> None:
@@ -611,10 +609,9 @@ def test_reset_forgets_everything_a_solve_depends_on() -> None:
     mpc = TaskSpaceMPC(cfg)
     first = closed_loop(mpc, 60, warm=True)
     assert sum(s.n_active > 0 for s in first) >= 10
-    qp = mpc._axes[0].qp
-    assert qp._factors
+    assert mpc._axes[0].qp._ends
     mpc.reset()
-    assert all(ax.warm is None and not ax.qp._factors and not ax.qp._ends for ax in mpc._axes)
+    assert all(ax.warm is None and not ax.qp._ends for ax in mpc._axes)
     again = closed_loop(mpc, 60, warm=True)
     fresh = closed_loop(TaskSpaceMPC(cfg), 60, warm=True)
     for a, b, c in zip(first, again, fresh, strict=True):

@@ -31,11 +31,11 @@ finish the rest. Their final active set is solved afresh, so the result is exact
 (iterative refinement instead, where that set is numerically dependent).
 
 An active set is written as a tuple of *codes*, one per row: ``i`` for row ``i`` on its upper
-bound, ``m + i`` on its lower bound. In a closed loop the same sets come back (a bound held over
-many solves, a periodic reference), so the solver keeps the Cholesky factors of recent sets
-(``D`` is constant: a set met again costs one triangular solve) and remembers, per guess, the
-set it ended on; that set is tried first, and kept only if every optimality condition holds.
-Remembering changes the work, never the result: any set passing those checks is the optimum.
+bound, ``m + i`` on its lower bound. In a closed loop the same guesses come back (a bound held
+over many solves, a periodic reference), so the solver remembers, per guess, the set it ended on
+when that was another; that set is tried first, as it stands, and taken only if every
+optimality condition holds. Remembering changes the work, never the result: any set passing
+those checks is the optimum.
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ import enum
 import math
 import operator
 from collections import OrderedDict
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -57,8 +57,7 @@ Codes = tuple[int, ...]  # an active set: per row, i on its upper bound or m + i
 _DEPENDENT = 1e-11  # a row whose Schur complement is below this fraction of D_pp is dependent
 _POLISHES = 5  # exact re-solves of the final active set before giving up
 _SINGLE_DROPS = 3  # passes of a guess that drop one row before all out-of-range rows go
-_FACTOR_FLOATS = 1_000_000  # remembered factors: at most this many floats of D's rows (8 MB)
-_KEEP_FLOATS = 4096  # ... and only sets with at most this many (large sets rarely come back)
+_LIST_CHECK = 8  # up to this many rows, multipliers are checked as Python floats (cheaper)
 _REMEMBERED_GUESSES = 4096  # guess -> the set it ended on, at most this many
 _EMPTY_I = np.zeros(0, dtype=np.intp)
 _EMPTY_F = np.zeros(0)
@@ -82,8 +81,7 @@ class ActiveSetResult(NamedTuple):
     ``active`` (k,) rows on a bound, ``side`` (k,) +1 lower / -1 upper, ``mu_active`` (k,) their
     multipliers; ``saturated`` (s,) soft rows beyond their bound on ``saturated_side`` (s,), held
     at ``mu_saturated = side * rho``; ``v`` (m,) the outputs. ``codes``: the active set as
-    ascending codes (see the module's docstring), ``None`` if not given. The arrays may be
-    shared with the solver's memory: never write them.
+    ascending codes (see the module's docstring), ``None`` if not given.
     """
 
     status: SolveStatus
@@ -109,40 +107,12 @@ class Guess(NamedTuple):
     saturated_side: IntArray
 
 
-class _Set:
-    """An active set and what solving it needs, kept by the solver and shared by every solve
-    that meets the same set (``kept``): its arrays are then never written. ``chol``, the upper
-    Cholesky factor of ``D[act, act]`` (k, k), is computed by the set's first solve."""
-
-    __slots__ = (
-        "act", "bound", "chol", "codes", "kept", "rho", "rho_min", "rows", "side", "side_list",
-    )  # fmt: skip
-
-    def __init__(
-        self,
-        codes: Codes,
-        act: IntArray,
-        side: IntArray,
-        bound: FloatArray,
-        rho: FloatArray,
-        rows: FloatArray,
-        chol: FloatArray | None = None,
-    ) -> None:
-        self.codes = codes  # the set, in the order its rows are stored
-        self.act = act  # (k,) rows
-        self.side = side  # (k,)
-        self.side_list: list[int] = side.tolist()  # the same, as Python ints
-        self.bound = bound  # (k,) the bound each row is held on
-        self.rho = rho  # (k,) L1 penalties of the rows
-        self.rho_min = min(rho.tolist(), default=math.inf)  # their smallest
-        self.rows = rows  # (k, m) D[act]
-        self.chol = chol
-        self.kept = False
-
-
 class _Start(NamedTuple):
-    f: _Set  # the active set
-    mu: FloatArray  # (k,) its multipliers
+    act: IntArray  # (k,) rows held on a bound
+    side: IntArray  # (k,)
+    mu: FloatArray  # (k,) their multipliers
+    rows: FloatArray  # (k, m) D[act]
+    chol: FloatArray  # (k, k) upper Cholesky factor of D[act, act]
     sat: IntArray
     sat_side: IntArray
     v: FloatArray
@@ -175,15 +145,14 @@ class _ActiveRows:
             setattr(self, name, new)
 
     def load(self, st: _Start, inv: FloatArray) -> None:
-        f = st.f
-        k = f.act.size
+        k = st.act.size
         if self.idx.size < k:
             self._grow(k)
-        self.idx[:k] = f.act
-        self.side[:k] = f.side
-        self.q[:k] = f.side * st.mu
-        self.rho[:k] = f.rho
-        self.rows[:k] = f.rows
+        self.idx[:k] = st.act
+        self.side[:k] = st.side
+        self.q[:k] = st.side * st.mu
+        self.rho[:k] = self.rho_all[st.act]
+        self.rows[:k] = st.rows
         self.inv = inv
         self.k = k
 
@@ -264,11 +233,8 @@ class DualActiveSet:
         self._bound = np.concatenate((self.hi, self.lo))  # per code: the bound it holds
         self._row_of = np.concatenate((np.arange(m), np.arange(m))).astype(np.intp)
         self._side_of = np.repeat(np.array([-1, 1], dtype=np.intp), m)
-        # Oldest first (an OrderedDict forgets its oldest in O(1), a dict does not).
-        self._factors: OrderedDict[Codes, _Set] = OrderedDict()
-        self._factor_floats = 0
-        self._ends: OrderedDict[Codes, Codes] = OrderedDict()  # guess -> where it ended
-        self._no_factor = _Set((), _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F, self.d[_EMPTY_I])
+        # guess -> the set it ended on; oldest first (an OrderedDict forgets it in O(1))
+        self._ends: OrderedDict[Codes, Codes] = OrderedDict()
 
     def codes(self, active: IntArray, side: IntArray) -> Codes:
         """The active set ``active``, ``side`` (k,) as ascending codes."""
@@ -282,12 +248,96 @@ class DualActiveSet:
         """For saturated rows: how far they are back inside their violated bound (<= 0 right)."""
         return np.where(side > 0, v[rows] - self.lo[rows], self.hi[rows] - v[rows])
 
+    # -- guessed active sets, solved exactly ----------------------------------------------------
+
+    def _consistent(
+        self,
+        v_unc: FloatArray,
+        act: IntArray,
+        side: IntArray,
+        sat: IntArray,
+        sat_side: IntArray,
+        *,
+        strict: bool = False,
+        rows: FloatArray | None = None,
+    ) -> _Start | None:
+        """Solve a guessed active set exactly; rows whose multiplier is out of range leave it (to
+        inactive, or saturated) until the rest is consistent (``strict``: ``None`` instead).
+        ``None`` when the guess holds dependent rows (``D[A, A]`` not positive definite).
+        ``rows``: ``D[act]`` if the caller has it at hand (a large ``D`` is mostly out of the
+        CPU's caches), a copy this method may change."""
+        d, rho = self.d, self.rho
+        base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
+        # Row i is held on its lower (side +1) or upper (side -1) bound: D[A, A] mu = rhs.
+        rhs = self._bound[act + self.m * (side > 0)] - base[act]
+        rho_a = rho[act]
+        if rows is None:
+            rows = d[act]  # a fresh copy, reordered in place as rows leave
+        passes = 0
+        while act.size:
+            chol, mu, info = lapack.dposv(rows[:, act], rhs)
+            if info != 0:
+                return None
+            # All multipliers in range, q = side * mu in [0, rho]? (The common case, cheap.)
+            if act.size <= _LIST_CHECK:
+                ql = list(map(operator.mul, mu.tolist(), side.tolist()))
+                if min(ql) >= 0.0 and max(ql) <= min(rho_a.tolist()):
+                    return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows)
+            q = side * mu
+            # How far each multiplier is out of its range [0, rho] (<= 0 in range).
+            bad = np.maximum(-q, q - rho_a)
+            j = int(bad.argmax())
+            if bad[j] <= 0.0:
+                return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows)
+            if strict:
+                return None
+            # The row furthest out of range leaves (saturated if above rho, else inactive); after
+            # a few such passes, all rows out of range leave at once (bounds the work).
+            passes += 1
+            if passes <= _SINGLE_DROPS:
+                act, side, rho_a = act.copy(), side.copy(), rho_a.copy()
+                if q[j] > rho_a[j]:
+                    sat = np.append(sat, act[j])
+                    sat_side = np.append(sat_side, side[j])
+                    shift = (side[j] * rho_a[j]) * rows[j]
+                    base = base + shift
+                    rhs = rhs - shift[act]
+                # Row j leaves: the last row takes its place (the order does not matter).
+                last = act.size - 1
+                for arr in (act, side, rhs, rho_a, rows):
+                    arr[j] = arr[last]
+                act, side, rhs, rho_a, rows = (
+                    act[:last],
+                    side[:last],
+                    rhs[:last],
+                    rho_a[:last],
+                    rows[:last],
+                )
+                continue
+            high = q > rho_a
+            if high.any():
+                sat = np.concatenate((sat, act[high]))
+                sat_side = np.concatenate((sat_side, side[high]))
+                shift = (side[high] * rho_a[high]) @ rows[high]
+                base = base + shift
+                rhs = rhs - shift[act]
+            keep = bad <= 0.0
+            act, side, rhs, rho_a, rows = act[keep], side[keep], rhs[keep], rho_a[keep], rows[keep]
+        no_rows = d[_EMPTY_I]
+        return _Start(_EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy())
+
+    def _start_violations(self, st: _Start) -> FloatArray:
+        viol = np.maximum(self.lo - st.v, st.v - self.hi)
+        if st.act.size:
+            viol[st.act] = -math.inf
+        if st.sat.size:
+            viol[st.sat] = self._inside(st.v, st.sat, st.sat_side)
+        return viol
+
     # -- the method ----------------------------------------------------------------------------
 
     def forget(self) -> None:
-        """Forget the remembered factors and where guesses ended (they only save work)."""
-        self._factors.clear()
-        self._factor_floats = 0
+        """Forget where guesses ended (which only saves work)."""
         self._ends.clear()
 
     def solve(
@@ -327,21 +377,25 @@ class DualActiveSet:
                 del self._ends[codes]
         return res
 
+    def _arrays(self, codes: Codes) -> tuple[IntArray, IntArray]:
+        """The rows and sides (k,) of the active set ``codes``."""
+        c = np.array(codes, dtype=np.intp)
+        return self._row_of[c], self._side_of[c]
+
     def _solve_as_is(self, v_unc: FloatArray, codes: Codes) -> ActiveSetResult | None:
         """The optimum if the active set ``codes`` is optimal as it stands (no row leaves or
         joins it), else ``None``."""
-        st = self._consistent(v_unc, codes, _EMPTY_I, _EMPTY_I, strict=True)
+        st = self._consistent(v_unc, *self._arrays(codes), _EMPTY_I, _EMPTY_I, strict=True)
         if st is None or not _max(self._start_violations(st)) <= self.tol:
             return None
         return self._result(st)
 
     def _result(self, st: _Start) -> ActiveSetResult:
         """An optimal solve ending on ``st``."""
-        f = st.f
         mu_sat = st.sat_side * self.rho[st.sat] if st.sat.size else _EMPTY_F
         return ActiveSetResult(
-            SolveStatus.OPTIMAL, 0, f.act, f.side, st.mu, st.sat, st.sat_side, mu_sat, st.v,
-            tuple(sorted(f.codes)),
+            SolveStatus.OPTIMAL, 0, st.act, st.side, st.mu, st.sat, st.sat_side, mu_sat, st.v,
+            self.codes(st.act, st.side),
         )  # fmt: skip
 
     def _solve(
@@ -349,14 +403,10 @@ class DualActiveSet:
     ) -> ActiveSetResult:
         """:meth:`solve` without the remembered ends."""
         tol = self.tol
-        st = self._consistent(v_unc, codes, sat, sat_side)
+        st = self._consistent(v_unc, *self._arrays(codes), sat, sat_side)
         if st is None:  # a dependent guess: start cold
-            st = self._consistent(v_unc, (), _EMPTY_I, _EMPTY_I)
+            st = self._consistent(v_unc, _EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_I)
             assert st is not None
-        # The active rows are on their bounds to rounding: most often every row is within its
-        # bounds already (one operation less than masking them out first).
-        if _max(np.maximum(self.lo - st.v, st.v - self.hi)) <= tol:
-            return self._result(st)  # the guess is the optimum, solved exactly
         viol = self._start_violations(st)
         for attempt in range(rounds + 1):
             if _max(viol) <= tol:
@@ -374,14 +424,17 @@ class DualActiveSet:
                 )
                 sat, sat_side = sat[~back], sat_side[~back]
             grown = self._consistent(
-                v_unc, tuple(sorted(st.f.codes + self.codes(new, new_side))), sat, sat_side
+                v_unc,
+                np.concatenate((st.act, new)),
+                np.concatenate((st.side, new_side)),
+                sat,
+                sat_side,
             )
             if grown is None:
                 break
             st = grown
             viol = self._start_violations(st)
-        chol = st.f.chol
-        self._act.load(st, _inverse_from_cholesky(chol) if chol is not None else np.zeros((0, 0)))
+        self._act.load(st, _inverse_from_cholesky(st.chol) if st.act.size else np.zeros((0, 0)))
         sat_map = dict(zip(st.sat.tolist(), st.sat_side.tolist(), strict=True))
         status, iterations, v = self._iterate(v_unc, st.v, viol, sat_map)
         a = self._act
@@ -393,116 +446,6 @@ class DualActiveSet:
             status, iterations, idx, side, a.mu(), s_idx, s_side, s_side * self.rho[s_idx], v,
             self.codes(idx, side),
         )  # fmt: skip
-
-    # -- guessed active sets, solved exactly ----------------------------------------------------
-
-    def _factor(self, codes: Codes, rows: FloatArray | None = None) -> _Set:
-        """The active set ``codes`` (k >= 1): kept, or made now and kept if it is small (the
-        oldest go beyond a memory budget). ``rows``: ``D``'s rows of the set in that order if
-        the caller has them at hand (a large ``D`` is mostly out of the CPU's caches), kept as
-        they are."""
-        f = self._factors.get(codes)
-        if f is not None:
-            return f
-        c = np.array(codes, dtype=np.intp)
-        act = self._row_of[c]
-        if rows is None:
-            rows = self.d[act]
-        f = _Set(codes, act, self._side_of[c], self._bound[c], self.rho[act], rows)
-        if rows.size > _KEEP_FLOATS:
-            return f
-        f.kept = True
-        self._factors[codes] = f
-        self._factor_floats += rows.size
-        while self._factor_floats > _FACTOR_FLOATS and len(self._factors) > 1:
-            self._factor_floats -= self._factors.popitem(last=False)[1].rows.size
-        return f
-
-    def _consistent(
-        self,
-        v_unc: FloatArray,
-        codes: Codes,
-        sat: IntArray,
-        sat_side: IntArray,
-        *,
-        strict: bool = False,
-        rows: FloatArray | None = None,
-    ) -> _Start | None:
-        """Solve a guessed active set exactly; rows whose multiplier is out of range leave it (to
-        inactive, or saturated) until the rest is consistent (``strict``: ``None`` instead).
-        ``None`` when the guess holds dependent rows (``D[A, A]`` not positive definite).
-        ``rows``: see :meth:`_factor`. The sets left after rows leave are not kept: they are
-        worked on in place (in a copy of the guess's arrays if that set is kept)."""
-        d, rho = self.d, self.rho
-        base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
-        if not codes:
-            return _Start(self._no_factor, _EMPTY_F, sat, sat_side, base.copy())
-        f = self._factor(codes, rows)
-        work: list[NDArray[Any]] | None = None  # act, side, bound, rho, rows of f, once copied
-        passes = 0
-        while True:
-            # Row i is held on its lower (side +1) or upper (side -1) bound: D[A, A] mu = rhs.
-            rhs = f.bound - base[f.act]
-            if f.chol is None:
-                chol, mu, info = lapack.dposv(f.rows[:, f.act], rhs)
-                if info != 0:
-                    return None
-                f.chol = chol
-            else:
-                mu = lapack.dpotrs(f.chol, rhs)[0]
-            ql = list(map(operator.mul, mu.tolist(), f.side_list))  # q = side * mu, in [0, rho]?
-            if min(ql) >= 0.0 and max(ql) <= f.rho_min:  # all in range (the common case, cheap)
-                return _Start(f, mu, sat, sat_side, base + mu @ f.rows)
-            # How far each multiplier is out of its range [0, rho] (<= 0 in range).
-            q = f.side * mu
-            bad = np.maximum(-q, q - f.rho)
-            j = int(bad.argmax())
-            if bad[j] <= 0.0:
-                return _Start(f, mu, sat, sat_side, base + mu @ f.rows)
-            if strict:
-                return None
-            # The row furthest out of range leaves (saturated if above rho, else inactive); after
-            # a few such passes, all rows out of range leave at once (bounds the work).
-            passes += 1
-            if passes <= _SINGLE_DROPS:
-                if q[j] > f.rho[j]:
-                    sat = np.append(sat, f.act[j])
-                    sat_side = np.append(sat_side, f.side[j])
-                    base = base + (f.side[j] * f.rho[j]) * f.rows[j]
-                if work is None:
-                    work = [f.act, f.side, f.bound, f.rho, f.rows]
-                    if f.kept:  # (shared)
-                        work = [arr.copy() for arr in work]
-                # Row j leaves: the last row takes its place.
-                last = len(f.codes) - 1
-                for arr in work:
-                    arr[j] = arr[last]
-                codes = (
-                    f.codes[:j] + f.codes[last:] + f.codes[j + 1 : last]
-                    if j < last
-                    else f.codes[:last]
-                )
-                work = [arr[:last] for arr in work]
-            else:
-                high = q > f.rho
-                if high.any():
-                    sat = np.concatenate((sat, f.act[high]))
-                    sat_side = np.concatenate((sat_side, f.side[high]))
-                    base = base + (f.side[high] * f.rho[high]) @ f.rows[high]
-                keep = bad <= 0.0
-                codes = tuple(c for c, ok in zip(f.codes, keep.tolist(), strict=True) if ok)
-                work = [f.act[keep], f.side[keep], f.bound[keep], f.rho[keep], f.rows[keep]]
-            if not codes:
-                return _Start(self._no_factor, _EMPTY_F, sat, sat_side, base.copy())
-            f = _Set(codes, *work)
-
-    def _start_violations(self, st: _Start) -> FloatArray:
-        viol = np.maximum(self.lo - st.v, st.v - self.hi)
-        if st.f.codes:
-            viol[st.f.act] = -math.inf
-        if st.sat.size:
-            viol[st.sat] = self._inside(st.v, st.sat, st.sat_side)
-        return viol
 
     def _violations(self, v: FloatArray, sat: dict[int, int]) -> FloatArray:
         viol = self.violation(v)
@@ -608,18 +551,21 @@ class DualActiveSet:
         k = act.k
         s_idx = np.fromiter(sat.keys(), dtype=np.intp, count=len(sat))
         s_side = np.fromiter(sat.values(), dtype=np.intp, count=len(sat))
-        # (In the kept rows' order, so that the kept inverse fits an unchanged set.)
-        codes = tuple((act.idx[:k] + self.m * (act.side[:k] > 0)).tolist())
-        rows = None if codes in self._factors else act.rows[:k].copy()
-        st = self._consistent(v_unc, codes, s_idx, s_side, rows=rows)
+        st = self._consistent(
+            v_unc,
+            act.idx[:k].copy(),
+            act.side[:k].copy(),
+            s_idx,
+            s_side,
+            rows=act.rows[:k].copy(),
+        )
         if st is None:
             return self._refine(v_unc, sat)
         viol = self._start_violations(st)
         ok = bool(viol.size == 0 or viol.max() <= self.tol)
-        changed = st.f.act.size != k or st.sat.size != s_idx.size
+        changed = st.act.size != k or st.sat.size != s_idx.size
         if changed or not ok:
-            chol = st.f.chol
-            inv = _inverse_from_cholesky(chol) if chol is not None else np.zeros((0, 0))
+            inv = _inverse_from_cholesky(st.chol) if st.act.size else np.zeros((0, 0))
         else:
             inv = act.inv
         act.load(st, inv)

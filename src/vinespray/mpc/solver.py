@@ -15,8 +15,8 @@ precomputed. A solve computes the unconstrained trajectory and checks every boun
 case nothing is violated and that is the exact answer. Otherwise the dual active-set method of
 :mod:`vinespray.mpc.active_set` runs on the axis that needs it, warm started from the previous
 solve's active set shifted by one step, and ends with an exact solve on the final active set. In
-the closed loop that guess (or the set the same guess ended on before, which the solver
-remembers with the factors of recent sets) is usually the optimum: one triangular solve.
+the closed loop that guess, or the set the same guess ended on before (the solver remembers it),
+is usually the optimum: one Cholesky solve.
 """
 
 from __future__ import annotations
@@ -294,9 +294,9 @@ class TaskSpaceMPC:
     """The paper's task-space MPC for one configuration; keep it and call :meth:`solve`.
 
     Construction factors the QP once (``O(N^3)``; for ``N = 400`` about a second and ~60 MB).
-    :meth:`solve` is cheap and warm starts from the previous solve; it also keeps the factors of
-    recently met active sets (at most ~8 MB per axis). Call :meth:`reset` to forget both; a stale
-    warm start or memory only costs work, never accuracy.
+    :meth:`solve` is cheap and warm starts from the previous solve; it also remembers where
+    recent guesses ended. Call :meth:`reset` to forget both; a stale warm start or memory only
+    costs work, never accuracy.
 
     A failed solve (iteration limit, numerical trouble, or an infeasible problem when the state
     bounds are hard) raises :class:`~vinespray.errors.SolverError` whose ``problem`` holds
