@@ -116,6 +116,7 @@ class _Start(NamedTuple):
     sat: IntArray
     sat_side: IntArray
     v: FloatArray
+    codes: Codes | None  # the active set as ascending codes, if known
 
 
 class _ActiveRows:
@@ -260,12 +261,14 @@ class DualActiveSet:
         *,
         strict: bool = False,
         rows: FloatArray | None = None,
+        codes: Codes | None = None,
     ) -> _Start | None:
         """Solve a guessed active set exactly; rows whose multiplier is out of range leave it (to
         inactive, or saturated) until the rest is consistent (``strict``: ``None`` instead).
         ``None`` when the guess holds dependent rows (``D[A, A]`` not positive definite).
         ``rows``: ``D[act]`` if the caller has it at hand (a large ``D`` is mostly out of the
-        CPU's caches), a copy this method may change."""
+        CPU's caches), a copy this method may change; ``codes``: the guess as ascending codes,
+        if the caller has them."""
         d, rho = self.d, self.rho
         base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
         # Row i is held on its lower (side +1) or upper (side -1) bound: D[A, A] mu = rhs.
@@ -281,16 +284,18 @@ class DualActiveSet:
             # All multipliers in range, q = side * mu in [0, rho]? (The common case, cheap.)
             if act.size <= _LIST_CHECK:
                 ql = list(map(operator.mul, mu.tolist(), side.tolist()))
-                if min(ql) >= 0.0 and max(ql) <= min(rho_a.tolist()):
-                    return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows)
+                if min(ql) >= 0.0 and min(map(operator.sub, rho_a.tolist(), ql)) >= 0.0:
+                    v = base + mu @ rows
+                    return _Start(act, side, mu, rows, chol, sat, sat_side, v, codes)
             q = side * mu
             # How far each multiplier is out of its range [0, rho] (<= 0 in range).
             bad = np.maximum(-q, q - rho_a)
             j = int(bad.argmax())
             if bad[j] <= 0.0:
-                return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows)
+                return _Start(act, side, mu, rows, chol, sat, sat_side, base + mu @ rows, codes)
             if strict:
                 return None
+            codes = None
             # The row furthest out of range leaves (saturated if above rho, else inactive); after
             # a few such passes, all rows out of range leave at once (bounds the work).
             passes += 1
@@ -324,7 +329,9 @@ class DualActiveSet:
             keep = bad <= 0.0
             act, side, rhs, rho_a, rows = act[keep], side[keep], rhs[keep], rho_a[keep], rows[keep]
         no_rows = d[_EMPTY_I]
-        return _Start(_EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy())
+        return _Start(
+            _EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy(), ()
+        )
 
     def _start_violations(self, st: _Start) -> FloatArray:
         viol = np.maximum(self.lo - st.v, st.v - self.hi)
@@ -377,15 +384,18 @@ class DualActiveSet:
                 del self._ends[codes]
         return res
 
-    def _arrays(self, codes: Codes) -> tuple[IntArray, IntArray]:
-        """The rows and sides (k,) of the active set ``codes``."""
+    def _guess(
+        self, v_unc: FloatArray, codes: Codes, sat: IntArray, sat_side: IntArray, *, strict: bool
+    ) -> _Start | None:
+        """:meth:`_consistent` for the active set ``codes`` (ascending)."""
         c = np.array(codes, dtype=np.intp)
-        return self._row_of[c], self._side_of[c]
+        act, side = self._row_of[c], self._side_of[c]
+        return self._consistent(v_unc, act, side, sat, sat_side, strict=strict, codes=codes)
 
     def _solve_as_is(self, v_unc: FloatArray, codes: Codes) -> ActiveSetResult | None:
         """The optimum if the active set ``codes`` is optimal as it stands (no row leaves or
         joins it), else ``None``."""
-        st = self._consistent(v_unc, *self._arrays(codes), _EMPTY_I, _EMPTY_I, strict=True)
+        st = self._guess(v_unc, codes, _EMPTY_I, _EMPTY_I, strict=True)
         if st is None or not _max(self._start_violations(st)) <= self.tol:
             return None
         return self._result(st)
@@ -395,7 +405,7 @@ class DualActiveSet:
         mu_sat = st.sat_side * self.rho[st.sat] if st.sat.size else _EMPTY_F
         return ActiveSetResult(
             SolveStatus.OPTIMAL, 0, st.act, st.side, st.mu, st.sat, st.sat_side, mu_sat, st.v,
-            self.codes(st.act, st.side),
+            self.codes(st.act, st.side) if st.codes is None else st.codes,
         )  # fmt: skip
 
     def _solve(
@@ -403,7 +413,7 @@ class DualActiveSet:
     ) -> ActiveSetResult:
         """:meth:`solve` without the remembered ends."""
         tol = self.tol
-        st = self._consistent(v_unc, *self._arrays(codes), sat, sat_side)
+        st = self._guess(v_unc, codes, sat, sat_side, strict=False)
         if st is None:  # a dependent guess: start cold
             st = self._consistent(v_unc, _EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_I)
             assert st is not None
