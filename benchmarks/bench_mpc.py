@@ -1,16 +1,24 @@
-"""Benchmark of the task-space MPC solve on a closed-loop sequence of QPs.
+"""Benchmark of the task-space MPC solve on closed-loop sequences of QPs.
 
-The sequence: the lawnmower reference of ``examples/rows/paper_row.yaml`` at 0.3 m/s, the MPC
-run in closed loop on its own nominal model (``x(k+1) = A x(k) + B u0``, 10 Hz) from rest, one
-solve per step, warm started as in operation. For each horizon it prints the median, p99 and max
-wall time of :meth:`TaskSpaceMPC.solve` over the sequence (repeated), what the slowest 1 % of
-solves are (active-set size, share needing dual iterations), the floor (one mat-vec of the
-unconstrained input gain), and for short horizons the same QPs solved by a cvxpy formulation
-re-solved with Parameters (warm, Clarabel), side by side with the ratio.
+First table, the paper's MPC per horizon. The sequence: the lawnmower reference of
+``examples/rows/paper_row.yaml`` at 0.3 m/s, the MPC run in closed loop on its own nominal model
+(``x(k+1) = A x(k) + B u0``, 10 Hz) from rest, one solve per step, warm started as in
+operation. For each horizon it prints the median, p99 and max wall time of
+:meth:`TaskSpaceMPC.solve` over the sequence (repeated), what the slowest 1 % of solves are
+(active-set size, share needing dual iterations), the floor (one mat-vec of the unconstrained
+input gain), and for short horizons the same QPs solved by a cvxpy formulation re-solved with
+Parameters (warm, Clarabel), side by side with the ratio.
 
-Usage: ``python benchmarks/bench_mpc.py [--quick] [--blas-threads K]``. BLAS threads default to
-1: these are small matrix-vector products, which BLAS threads only slow down on a 2-core
-machine (set the same in the controller's process); ``--blas-threads 0`` leaves BLAS alone.
+Second table, the MPC of the default run configuration (``RunConfig()``: ``COVERAGE_MPC``, whose
+tighter tracking makes bounds active far more often) beside the paper's set-up
+(``paper_config()``): the QPs its controller actually posed in a simulated run over the same row
+(kinematic plant), replayed in order on a fresh solver; median, p99, max and mean per solve, the
+mean cost per control step, and the cvxpy baseline on every k-th of those QPs.
+
+Usage: ``python benchmarks/bench_mpc.py [--quick] [--blas-threads K] [--run-only | --no-run]``.
+BLAS threads default to 1: these are small matrix-vector products, which BLAS threads only slow
+down on a 2-core machine (set the same in the controller's process); ``--blas-threads 0`` leaves
+BLAS alone.
 """
 
 from __future__ import annotations
@@ -22,6 +30,7 @@ import platform
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 ROW_FILE = ROOT / "examples" / "rows" / "paper_row.yaml"
@@ -33,6 +42,9 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--quick", action="store_true", help="short sequences, fewer repeats")
     ap.add_argument("--blas-threads", type=int, default=1, help="0: leave BLAS threads alone")
     ap.add_argument("--no-cvxpy", action="store_true", help="skip the cvxpy baseline")
+    which = ap.add_mutually_exclusive_group()
+    which.add_argument("--run-only", action="store_true", help="only the run configurations")
+    which.add_argument("--no-run", action="store_true", help="skip the run configurations")
     return ap.parse_args(argv)
 
 
@@ -194,6 +206,82 @@ def cvxpy_baseline(
     return np.array(times), worst
 
 
+def run_problems(config: Any) -> tuple[list, int, Any]:
+    """The QPs ``(x0, y_ref, u)`` the controller posed to its MPC in a simulated run of
+    ``config`` (a ``RunConfig``) over the paper row on the kinematic plant, in order; the number
+    of control steps; the run."""
+    import dataclasses
+
+    from vinespray.row.io import load_row
+    from vinespray.sim.loop import build, run_closed_loop
+
+    cfg = config.replace(sim=dataclasses.replace(config.sim, plant="kinematic"))
+    row = load_row(ROW_FILE)
+    arm, ctl, plant = build(cfg, row)
+    mpc = ctl.mpc
+    solve = mpc.solve
+    problems: list = []
+
+    def recording(x0: Any, y_ref: Any, **options: Any) -> Any:
+        sol = solve(x0, y_ref, **options)
+        problems.append((np.array(x0, dtype=float), np.array(y_ref, dtype=float), sol.u.copy()))
+        return sol
+
+    mpc.solve = recording
+    run = run_closed_loop(cfg, row, arm=arm, controller=ctl, plant=plant)
+    return problems, int(run.columns["t"].size), run
+
+
+def run_table(quick: bool) -> None:
+    """The second table: the default run configuration's MPC beside the paper's set-up."""
+    from vinespray.config import RunConfig, paper_config
+
+    repeats = 1 if quick else 5
+    every = 30 if quick else 10  # the cvxpy baseline on every k-th QP
+    print(
+        f"QPs of a simulated run over {ROW_FILE.name} (kinematic plant), replayed in order on a "
+        f"fresh solver, {repeats} repeat(s)"
+    )
+    head = (
+        f"{'configuration':<28} {'QPs':>5} {'constr.':>8} {'median ms':>10} {'p99 ms':>8} "
+        f"{'max ms':>8} {'mean ms':>8} {'us/step':>8} {'cvxpy ms (max |du|)':>21} {'ratio':>7}"
+    )
+    print(head)
+    print("-" * len(head))
+    for name, config in (
+        ("default run (COVERAGE_MPC)", RunConfig()),
+        ("paper set-up (MPCConfig())", paper_config()),
+    ):
+        problems, steps, _ = run_problems(config)
+        mpc = TaskSpaceMPC(config.mpc)
+        active = np.array([mpc.solve(x0, y_ref).n_active for x0, y_ref, _ in problems])
+        best = replay(mpc, problems, repeats).min(axis=0)  # each QP's best of the repeats
+        med, p99, mx = ms(best)
+        per_step = 1e6 * float(best.sum()) / steps
+        base = ratio = ""
+        if not ARGS.no_cvxpy:
+            cfg = config.mpc
+            btimes, diff = cvxpy_baseline(
+                cfg, problems[::every], "CLARABEL", scale=1.0 / cfg.w_track
+            )
+            bmed = ms(btimes)[0]
+            base = f"{bmed:.3f} ({diff:.0e})"
+            ratio = f"{bmed / med:.0f}x"
+        print(
+            f"{name:<28} {len(problems):>5} {np.mean(active > 0):>7.0%} {med:>10.4f} "
+            f"{p99:>8.4f} {mx:>8.3f} {1e3 * best.mean():>8.4f} {per_step:>8.2f} {base:>21} "
+            f"{ratio:>7}"
+        )
+    print()
+    print(
+        "constr.: share of solves with an active bound; median/p99/max/mean: wall time of "
+        "TaskSpaceMPC.solve, each QP's\nbest of the repeats; us/step: the QPs' total over the "
+        "run's control steps (the MPC's share of a control\nstep); cvxpy: the sparse QP with "
+        f"Parameters, warm, Clarabel, on every {every}th QP: median, in brackets the largest\n"
+        "difference of its u from ours [m/s^2]; ratio: cvxpy median / ours."
+    )
+
+
 def ms(values: np.ndarray) -> tuple[float, float, float]:
     v = 1e3 * np.asarray(values)
     return float(np.median(v)), float(np.percentile(v, 99)), float(v.max())
@@ -202,6 +290,17 @@ def ms(values: np.ndarray) -> tuple[float, float, float]:
 def main() -> int:
     quick = ARGS.quick
     print(machine_info())
+    if not ARGS.run_only:
+        horizon_table(quick)
+    if not ARGS.no_run:
+        if not ARGS.run_only:
+            print()
+        run_table(quick)
+    return 0
+
+
+def horizon_table(quick: bool) -> None:
+    """The first table: the paper's MPC per horizon on its nominal closed loop."""
     window, duration, what = reference_source()
     dt = MPCConfig().dt
     steps = min(int(duration / dt), 600 if quick else 10**9)
@@ -253,7 +352,6 @@ def main() -> int:
         "ratio: cvxpy median / ours.\nTargets: N=40 median <= 0.05 "
         "ms, p99 <= 0.25 ms, >= 50x; N=400 median <= 1.5 ms."
     )
-    return 0
 
 
 if __name__ == "__main__":
