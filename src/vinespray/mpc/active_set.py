@@ -262,17 +262,20 @@ class DualActiveSet:
         strict: bool = False,
         rows: FloatArray | None = None,
         codes: Codes | None = None,
+        bound: FloatArray | None = None,
     ) -> _Start | None:
         """Solve a guessed active set exactly; rows whose multiplier is out of range leave it (to
         inactive, or saturated) until the rest is consistent (``strict``: ``None`` instead).
         ``None`` when the guess holds dependent rows (``D[A, A]`` not positive definite).
         ``rows``: ``D[act]`` if the caller has it at hand (a large ``D`` is mostly out of the
         CPU's caches), a copy this method may change; ``codes``: the guess as ascending codes,
-        if the caller has them."""
+        ``bound`` (k,) the bounds its rows are held on, if the caller has them."""
         d, rho = self.d, self.rho
         base = v_unc + (sat_side * rho[sat]) @ d[sat] if sat.size else v_unc
         # Row i is held on its lower (side +1) or upper (side -1) bound: D[A, A] mu = rhs.
-        rhs = self._bound[act + self.m * (side > 0)] - base[act]
+        if bound is None:
+            bound = self._bound[act + self.m * (side > 0)]
+        rhs = bound - base[act]
         rho_a = rho[act]
         if rows is None:
             rows = d[act]  # a fresh copy, reordered in place as rows leave
@@ -333,13 +336,18 @@ class DualActiveSet:
             _EMPTY_I, _EMPTY_I, _EMPTY_F, no_rows, no_rows, sat, sat_side, base.copy(), ()
         )
 
-    def _start_violations(self, st: _Start) -> FloatArray:
+    def _start_violations(self, st: _Start) -> tuple[FloatArray, bool]:
+        """(m,) how far each condition of ``st`` is violated (as :meth:`_violations`), and
+        whether they all hold to the tolerance. Most often every row is within its bounds, the
+        active ones to rounding: then they are not masked out (one operation less)."""
         viol = np.maximum(self.lo - st.v, st.v - self.hi)
+        if not viol.size or _max(viol) <= self.tol:
+            return viol, True
         if st.act.size:
             viol[st.act] = -math.inf
         if st.sat.size:
             viol[st.sat] = self._inside(st.v, st.sat, st.sat_side)
-        return viol
+        return viol, bool(_max(viol) <= self.tol)
 
     # -- the method ----------------------------------------------------------------------------
 
@@ -389,14 +397,16 @@ class DualActiveSet:
     ) -> _Start | None:
         """:meth:`_consistent` for the active set ``codes`` (ascending)."""
         c = np.array(codes, dtype=np.intp)
-        act, side = self._row_of[c], self._side_of[c]
-        return self._consistent(v_unc, act, side, sat, sat_side, strict=strict, codes=codes)
+        act, side, bound = self._row_of[c], self._side_of[c], self._bound[c]
+        return self._consistent(
+            v_unc, act, side, sat, sat_side, strict=strict, codes=codes, bound=bound
+        )
 
     def _solve_as_is(self, v_unc: FloatArray, codes: Codes) -> ActiveSetResult | None:
         """The optimum if the active set ``codes`` is optimal as it stands (no row leaves or
         joins it), else ``None``."""
         st = self._guess(v_unc, codes, _EMPTY_I, _EMPTY_I, strict=True)
-        if st is None or not _max(self._start_violations(st)) <= self.tol:
+        if st is None or not self._start_violations(st)[1]:
             return None
         return self._result(st)
 
@@ -417,9 +427,9 @@ class DualActiveSet:
         if st is None:  # a dependent guess: start cold
             st = self._consistent(v_unc, _EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_I)
             assert st is not None
-        viol = self._start_violations(st)
+        viol, ok = self._start_violations(st)
         for attempt in range(rounds + 1):
-            if _max(viol) <= tol:
+            if ok:
                 return self._result(st)  # the guess is the optimum, solved exactly
             if attempt == rounds:
                 break
@@ -443,7 +453,7 @@ class DualActiveSet:
             if grown is None:
                 break
             st = grown
-            viol = self._start_violations(st)
+            viol, ok = self._start_violations(st)
         self._act.load(st, _inverse_from_cholesky(st.chol) if st.act.size else np.zeros((0, 0)))
         sat_map = dict(zip(st.sat.tolist(), st.sat_side.tolist(), strict=True))
         status, iterations, v = self._iterate(v_unc, st.v, viol, sat_map)
@@ -571,8 +581,7 @@ class DualActiveSet:
         )
         if st is None:
             return self._refine(v_unc, sat)
-        viol = self._start_violations(st)
-        ok = bool(viol.size == 0 or viol.max() <= self.tol)
+        ok = self._start_violations(st)[1]
         changed = st.act.size != k or st.sat.size != s_idx.size
         if changed or not ok:
             inv = _inverse_from_cholesky(st.chol) if st.act.size else np.zeros((0, 0))
