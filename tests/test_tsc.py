@@ -3,6 +3,7 @@ tracking, bounds, P-controller convergence, null-space posture, singularities, r
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import cvxpy as cp
@@ -298,3 +299,21 @@ def test_config_is_validated():
         TaskSpaceConfig(q_d=(0.0, 1.0))
     defaults = TaskSpaceConfig()
     assert (defaults.k_y, defaults.k_roll, defaults.k_posture) == (0.9, 0.1, 1.5)
+
+
+@pytest.mark.parametrize("solver", ["active_set", "clarabel"])
+def test_every_result_owns_its_joint_velocities(arm, solver):
+    tsc = TaskSpaceController(arm, TaskSpaceConfig(solver=solver))
+    q = Q_PREFERRED.copy()
+    results = [
+        tsc.track(q, 0.05, 0.02),  # tracked, no bound active
+        tsc.track(q, 5.0, -5.0),  # far beyond the speed limits: bounds active or eq. 18
+        tsc.track(q, 0.05, 0.02),
+    ]
+    assert {r.status for r in results} >= {TRACKED}
+    kept = [r.qdot.copy() for r in results]
+    for a, b in itertools.pairwise(results):
+        assert not np.shares_memory(a.qdot, b.qdot)
+    tsc.track(q, -0.05, 0.0)  # a later solve leaves the earlier results as they were
+    for r, k in zip(results, kept, strict=True):
+        np.testing.assert_array_equal(r.qdot, k)

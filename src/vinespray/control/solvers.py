@@ -81,7 +81,9 @@ class QPSolver(Protocol):
 
     def solve(
         self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: Bounds, ub: Bounds
-    ) -> FloatArray: ...
+    ) -> FloatArray:
+        """(7,) joint velocities [rad/s], always a new array (the caller may keep it)."""
+        ...
 
 
 def problem_data(

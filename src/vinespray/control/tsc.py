@@ -142,7 +142,7 @@ class TaskSpaceController:
         qdot = self._solve(q, jac, v_d, qdot_d, lower, upper)
         info = self.solver.info
         return TaskSpaceResult(
-            qdot=qdot.copy(),
+            qdot=qdot,  # a new array from the solver (QPSolver.solve)
             v_d=v_d,
             qdot_d=qdot_d,
             p_arm_spray=p_arm_spray,

@@ -74,11 +74,12 @@ class StepInfo:
     """Diagnostics of the last control step, for logging and evaluation (overwritten each step)."""
 
     tau: float = 0.0  # [s] reference time (advances only while running)
-    p_world_spray: FloatArray = field(default_factory=lambda: np.zeros(3))  # measured [m]
+    #: measured spray frame position [m] (3), world (plain floats: fast on the control path)
+    p_world_spray: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     roll: float = 0.0  # [rad] measured roll of the spray frame
     #: [m] planned [p_Sx, p_Sz] for now, by the plan made before this step (the paper's p_S*:
     #: at an MPC step, the end of the previous solution's first step); NaN without a plan
-    p_star: FloatArray = field(default_factory=lambda: np.zeros(2))
+    p_star: list[float] = field(default_factory=lambda: [0.0, 0.0])
     p_base_plan: float = 0.0  # [m] planned base position now
     p_arm_x_plan: float = 0.0  # [m] planned arm x offset now
     mpc_solved: bool = False  # an MPC solve ran in this step
@@ -138,6 +139,7 @@ class SprayController:
                     "finite, below and above zero"
                 )
         self._mount = np.asarray(mount_offset, dtype=float)
+        self._mount_list: list[float] = self._mount.tolist()
         self._p_sy_arm = float(canopy_y - self._mount[1])  # desired spray y, arm-base frame
         self._band = _BandLookup(row)
         safety = self.config.safety
@@ -248,10 +250,9 @@ class SprayController:
         self._kinematics = self.arm.evaluate(fb.q)  # (p (3,), roll, J (4, 7)), reused by the QP
         self._p_arm_spray = self._kinematics[0]
         self._roll = float(self._kinematics[1])
-        p = self.info.p_world_spray
-        p[0] = fb.p_base + self._mount[0] + self._p_arm_spray[0]
-        p[1] = self._mount[1] + self._p_arm_spray[1]
-        p[2] = self._mount[2] + self._p_arm_spray[2]
+        ax, ay, az = self._p_arm_spray.tolist()
+        mx, my, mz = self._mount_list
+        self.info.p_world_spray = [fb.p_base + mx + ax, my + ay, mz + az]
         self.info.roll = self._roll
 
     def _replan(self, fb: Feedback, now: float) -> None:
@@ -347,11 +348,11 @@ class SprayController:
         planned = None if self._plan_x is None else self._plan_at(self._tau - self._plan_tau)
         if planned is None:
             info.p_base_plan = info.p_arm_x_plan = math.nan
-            info.p_star[:] = math.nan
+            info.p_star = [math.nan, math.nan]
         else:
             pos = planned[0]
             info.p_base_plan, info.p_arm_x_plan = pos[0], pos[1]
-            info.p_star[0], info.p_star[1] = pos[0] + pos[1], pos[2]
+            info.p_star = [pos[0] + pos[1], pos[2]]
 
     def _track(self, fb: Feedback, now: float, dt: float) -> Command:
         s_now = self._tau - self._plan_tau
@@ -365,7 +366,7 @@ class SprayController:
         p = info.p_world_spray
         if not info.mpc_solved:
             info.p_base_plan, info.p_arm_x_plan = pos[0], pos[1]
-            info.p_star[0], info.p_star[1] = pos[0] + pos[1], pos[2]
+            info.p_star = [pos[0] + pos[1], pos[2]]
         k_fb = self.config.plan_feedback
         v_ax = v_mid[1] + k_fb * (pos[0] + pos[1] - p[0])
         v_sz = v_mid[2] + k_fb * (pos[2] - p[2])

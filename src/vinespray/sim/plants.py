@@ -56,6 +56,7 @@ class KinematicPlant:
         self.t = 0.0
         self._q = np.array(q0, dtype=float)
         self._qdot = np.zeros(7)
+        self._dq = np.zeros(7)  # [rad] joint steps of one advance (a buffer)
         self._p = float(p_base0)
         self._v = 0.0
         self._v_cmd = 0.0
@@ -64,7 +65,7 @@ class KinematicPlant:
 
     def apply(self, v_base: float, qdot: FloatArray) -> None:
         self._v_cmd = float(v_base)
-        self._qdot = np.array(qdot, dtype=float)
+        np.copyto(self._qdot, qdot)
 
     def push(self, force: float) -> None:
         self._force = float(force)
@@ -74,7 +75,7 @@ class KinematicPlant:
         v1 = _ramp(v0, self._v_cmd, self._a_max * dt)
         self._p += 0.5 * (v0 + v1) * dt
         self._v = v1
-        self._q += self._qdot * dt
+        self._q += np.multiply(self._qdot, dt, out=self._dq)
         self.t += dt
 
     def state(self) -> tuple[FloatArray, FloatArray, float, float]:
