@@ -136,10 +136,16 @@ def random_problem(
 
 
 def assert_matches_reference(
-    cfg: MPCConfig, x0: np.ndarray, y_ref: np.ndarray, *, soft: bool, rel: float = 1e-6
+    cfg: MPCConfig,
+    x0: np.ndarray,
+    y_ref: np.ndarray,
+    *,
+    soft: bool,
+    rel: float = 1e-6,
+    solution: Any = None,
 ) -> Any:
-    mpc = TaskSpaceMPC(cfg)
-    sol = mpc.solve(x0, y_ref)
+    """Check ``solution`` (default: a cold solve of a fresh solver) against cvxpy + Clarabel."""
+    sol = TaskSpaceMPC(cfg).solve(x0, y_ref) if solution is None else solution
     status, x_ref, u_ref = reference_solve(cfg, x0, y_ref, soft=soft)
     assert status == cp.OPTIMAL
     a, b, c = paper_abc(cfg.dt)
@@ -161,6 +167,9 @@ def assert_matches_reference(
     theirs = paper_cost(cfg, x_ref, u_ref, y_ref) + penalty * state_violation(cfg, x_ref).sum()
     assert abs(ours - theirs) <= rel * max(1.0, abs(theirs)), (ours, theirs)
     assert sol.objective == pytest.approx(paper_cost(cfg, sol.x, sol.u, y_ref), rel=1e-12)
+    for arr in (sol.u, sol.x, sol.y):  # a record of the solve: read-only
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0, 0] = 1.0
     return sol
 
 
@@ -630,3 +639,38 @@ def test_hard_multipliers_above_the_soft_penalty() -> None:
     sol = assert_matches_reference(cfg, x0, y_ref, soft=True)
     assert np.abs(sol.dual_u).max() > cfg.state_penalty
     assert np.any(np.abs(sol.active_x) == 1)
+
+
+def test_a_wrongly_saturated_guess_is_not_taken_as_optimal() -> None:
+    """A soft row guessed saturated (multiplier at its penalty) but inside its bounds at that
+    guess is a violated condition: the solve must leave it (found by review: a fast path that
+    only checked the rows' bounds returned such a point as optimal)."""
+    from vinespray.mpc import active_set
+
+    d, lo, hi, rho = np.array([[1.0]]), np.array([0.0]), np.array([INF]), np.array([1.0])
+    qp = active_set.DualActiveSet(d, lo, hi, rho)
+    res = qp.solve(np.array([0.5]), (), np.array([0], dtype=np.intp), np.array([1], dtype=np.intp))
+    assert res.status is active_set.SolveStatus.OPTIMAL
+    np.testing.assert_allclose(res.v, [0.5])  # unconstrained optimum, inside: nothing active
+    assert res.saturated.size == 0 and res.active.size == 0
+
+
+@pytest.mark.parametrize("state_penalty", [1e2, 1e3])
+def test_softened_bounds_in_a_closed_loop_match_the_soft_reference(state_penalty: float) -> None:
+    """Warm-started solves along a stroke pattern with softened state bounds that saturate, each
+    against the independent soft QP (cvxpy + Clarabel)."""
+    cfg = MPCConfig(state_penalty=state_penalty)
+    mpc = TaskSpaceMPC(cfg)
+    t = cfg.dt * np.arange(1, 201)
+    y_all = np.stack(
+        [0.25 * np.floor(t / 3.0) + 0.1 * t, 0.6 + 0.9 * np.abs(((t / 3.0) % 2) - 1)], axis=1
+    )
+    x0 = np.array([0.0, 0.0, 0.8, 0.0, 0.0, 0.0])
+    saturated = 0
+    for k in range(0, 120, 6):
+        y_ref = y_all[k : k + cfg.horizon]
+        sol = mpc.solve(x0, y_ref)
+        saturated += sol.slack_max > 1e-9
+        assert_matches_reference(cfg, x0, y_ref, soft=True, solution=sol)
+        x0 = sol.x[1]
+    assert saturated  # the softened bounds were exercised

@@ -338,10 +338,12 @@ class DualActiveSet:
 
     def _start_violations(self, st: _Start) -> tuple[FloatArray, bool]:
         """(m,) how far each condition of ``st`` is violated (as :meth:`_violations`), and
-        whether they all hold to the tolerance. Most often every row is within its bounds, the
-        active ones to rounding: then they are not masked out (one operation less)."""
+        whether they all hold to the tolerance. Most often there is no saturated row and every
+        row is within its bounds, the active ones to rounding: then they are not masked out (one
+        operation less). A saturated row must stay beyond its bound (its multiplier is the
+        penalty): within its bounds it is a violated condition, so it is always checked."""
         viol = np.maximum(self.lo - st.v, st.v - self.hi)
-        if not viol.size or _max(viol) <= self.tol:
+        if not st.sat.size and (not viol.size or _max(viol) <= self.tol):
             return viol, True
         if st.act.size:
             viol[st.act] = -math.inf

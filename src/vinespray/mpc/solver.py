@@ -86,10 +86,10 @@ class Solution:
 
     Arrays: ``u`` (N, 3) inputs [m/s^2] at steps ``0..N-1``; ``x`` (N+1, 6) states at steps
     ``0..N`` (``x[0]`` is ``x0``); ``y`` (N, 2) outputs ``[p_Sx, p_Sz]`` [m] at steps ``1..N``.
-    ``objective`` is the criterion of eq. 8 (without the penalty of softened state bounds),
-    computed from the arrays on first access; ``slack_max`` [m or m/s] the largest state-bound
-    violation (0 when every state bound holds); ``n_active`` the number of bounds in the
-    solution's active set; ``iterations`` the dual active-set steps taken (0 when the
+    The arrays are read-only. ``objective`` is the criterion of eq. 8 (without the penalty of
+    softened state bounds), computed from them on first access; ``slack_max`` [m or m/s] the
+    largest state-bound violation (0 when every state bound holds); ``n_active`` the number of
+    bounds in the solution's active set; ``iterations`` the dual active-set steps taken (0 when the
     unconstrained optimum or the warm-started guess was it).
 
     ``active_u`` (N, 3) and ``active_x`` (N, 6) (aligned with ``x[1:]``) mark the bounds:
@@ -487,6 +487,7 @@ class TaskSpaceMPC:
                 zi = ax.gather[res.saturated]
                 over = np.maximum(self._lo[zi - 6] - out[zi], out[zi] - self._hi[zi - 6])
                 slack_max = max(slack_max, float(over.max()))
+        out.setflags(write=False)  # the solution's arrays are a record: read-only views of out
         return Solution(
             u=out[us].reshape(n, 3),
             x=out[xs].reshape(n + 1, 6),
