@@ -408,8 +408,8 @@ def test_robot_killed_mid_row_stops_the_controller(
     if sim_time:  # the robot took /clock with it: the controller kept time on its own
         assert final["clock"].startswith("stopped")
     assert system.stop("controller") == 0, system.output("controller")
-    # on the wall clock a late MPC solve counts; on simulated time it waits (as in-process)
-    deadline = "MPC deadline off" if sim_time else "MPC deadline on"
+    # a late MPC solve is late on the clock the controller runs on
+    deadline = "MPC deadline on the " + ("ROS clock" if sim_time else "wall clock")
     assert deadline in system.output("controller"), system.output("controller")
 
     # the controller's own log: it stopped at its first step with feedback older than the time-out

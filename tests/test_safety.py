@@ -191,7 +191,7 @@ def test_a_late_mpc_solve_degrades_only_under_real_time_deadlines(
 ) -> None:
     cfg = RunConfig(sim=SimConfig(plant="kinematic", real_time_deadlines=real_time))
     _, ctl, plant = build(cfg, short_row)
-    assert ctl.real_time is real_time
+    assert (ctl.deadline_clock is not None) is real_time
     ctl.mpc = _SlowMPC(ctl.mpc, delay=2.0 * cfg.controller.control_dt)
     dt = cfg.controller.control_dt
     statuses, now = [], 0.0

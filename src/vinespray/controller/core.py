@@ -19,6 +19,7 @@ import logging
 import math
 import operator
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,10 +99,11 @@ class SprayController:
     :class:`~vinespray.control.TaskSpaceController`), the arm-base offset on the vehicle
     ``mount_offset`` [m] (3,) and the canopy plane's world ``canopy_y`` [m].
 
-    ``real_time``: an MPC solve that takes longer than one control period (wall clock) is late,
-    and its plan is not used (the previous plan is followed, see ``SafetyConfig``). On a robot
-    that is what happens; a simulator, whose time waits for the solver, passes ``False`` so that
-    a run does not depend on how busy the machine is.
+    ``deadline_clock`` [s]: an MPC solve that takes longer than one control period on this
+    clock is late, and its plan is not used (the previous plan is followed, see
+    ``SafetyConfig``). The wall clock (default) on a robot; a ROS node on simulated time passes
+    the ROS clock; ``None`` turns the deadline off, for a simulator whose time waits for the
+    solver, so that a run does not depend on how busy the machine is.
     """
 
     def __init__(
@@ -114,10 +116,10 @@ class SprayController:
         mount_offset: tuple[float, float, float],
         canopy_y: float,
         config: ControllerConfig | None = None,
-        real_time: bool = True,
+        deadline_clock: Callable[[], float] | None = time.perf_counter,
     ) -> None:
         self.config = config or ControllerConfig()
-        self.real_time = bool(real_time)
+        self.deadline_clock = deadline_clock
         self.reference = reference
         self.row = row
         self.mpc = mpc
@@ -268,7 +270,9 @@ class SprayController:
             ]
         )
         y_ref = self.reference.window(self._tau, self._N, self._T)  # type: ignore[attr-defined]
+        clock = self.deadline_clock
         t0 = time.perf_counter()
+        c0 = 0.0 if clock is None else clock()
         try:
             sol = self.mpc.solve(x0, y_ref)  # type: ignore[attr-defined]
             ok = bool(sol.found)
@@ -280,7 +284,7 @@ class SprayController:
         self._next_mpc += self._T
         if self._next_mpc <= self._tau:
             self._next_mpc = self._tau + self._T
-        late = self.real_time and elapsed > self._dt  # a solve must fit in one control period
+        late = clock is not None and clock() - c0 > self._dt  # must fit in one control period
         if ok and (not late or self._plan_x is None):  # late but nothing better to follow
             self._plan_tau = self._tau
             self._plan_x, self._plan_u = np.array(sol.x, dtype=float), np.array(sol.u, dtype=float)

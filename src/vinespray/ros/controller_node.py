@@ -71,11 +71,11 @@ class ControllerNode:
         self.row = load_row(settings.row)
         self.config = load_run_config(settings.config, settings.preset)
         self.arm, self.ctl, _ = build(self.config, self.row)
-        # on the wall clock (a robot) a solve longer than a control period is late; on simulated
-        # time (/use_sim_time) the configuration decides, as in the in-process simulator
-        self.ctl.real_time = self.config.sim.real_time_deadlines or not bool(
-            rospy.get_param("/use_sim_time", False)
-        )
+        # an MPC solve longer than a control period is late on the clock the controller runs on:
+        # the wall clock on a robot, the ROS clock on simulated time (which does not move while
+        # a lockstep simulator waits for the controller, and does at real_time_factor 1)
+        self.sim_time = bool(rospy.get_param("/use_sim_time", False))
+        self.ctl.deadline_clock = rospy.get_time if self.sim_time else time.perf_counter
         self.dt = self.config.controller.control_dt
         self.timeout = self.config.controller.safety.feedback_timeout
         self.canopy_y = self.config.robot.canopy_y
@@ -310,8 +310,8 @@ def main(argv: list[str]) -> int:
     threading.Thread(target=node.watchdog, name="clock-watchdog", daemon=True).start()
     rospy.loginfo(
         f"spraying {node.row.name or node.settings.row} at {1 / node.dt:.0f} Hz "
-        f"(reference {node.runlog.reference.duration:.1f} s; MPC deadline "
-        f"{'on' if node.ctl.real_time else 'off: simulated time waits for it'})"
+        f"(reference {node.runlog.reference.duration:.1f} s; MPC deadline on the "
+        f"{'ROS clock (simulated time)' if node.sim_time else 'wall clock'})"
     )
     rospy.spin()
     return 0

@@ -176,7 +176,7 @@ def build(config: RunConfig, row: Row) -> tuple[Gen3Sprayer, SprayController, Pl
         mount_offset=tuple(float(v) for v in mount),  # type: ignore[arg-type]
         canopy_y=config.robot.canopy_y,
         config=config.controller,
-        real_time=config.sim.real_time_deadlines,
+        deadline_clock=time.perf_counter if config.sim.real_time_deadlines else None,
     )
     sim = config.sim
     plant: Plant
