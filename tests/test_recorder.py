@@ -33,3 +33,18 @@ def test_a_row_of_the_wrong_width_is_refused_at_once() -> None:
     with pytest.raises(ValueError, match="3 values, expected 4"):
         rec.append([0.0, 1.0, 2.0])
     np.testing.assert_array_equal(rec.columns()["q"], [[1.0, 2.0, 3.0]])
+
+
+def test_a_row_with_a_value_that_is_not_a_number_is_dropped_alone() -> None:
+    rec = Recorder({"t": 1, "x": 1}, capacity=16)
+    raised = 0
+    for i in range(600):
+        try:
+            rec.append([float(i), "oops" if i == 3 else 2.0 * i])  # type: ignore[list-item]
+        except ValueError as exc:
+            raised += 1
+            assert "row 3 dropped" in str(exc)
+    assert raised == 1  # said once, when its block was stored; recording went on
+    t = rec.columns()["t"]
+    assert t.size == 599 and 3.0 not in t
+    np.testing.assert_array_equal(rec.columns()["x"], 2.0 * t)

@@ -317,3 +317,12 @@ def test_every_result_owns_its_joint_velocities(arm, solver):
     tsc.track(q, -0.05, 0.0)  # a later solve leaves the earlier results as they were
     for r, k in zip(results, kept, strict=True):
         np.testing.assert_array_equal(r.qdot, k)
+
+
+@pytest.mark.parametrize("dt", [0.0, -0.01, math.inf, math.nan])
+def test_a_period_that_is_not_positive_is_refused(tsc, dt):
+    q = Q_PREFERRED.copy()
+    with pytest.raises(ValueError, match="dt = "):
+        tsc.track(q, 0.05, 0.0, dt=dt)
+    with pytest.raises(ValueError, match="dt = "):
+        tsc.bounds(q, dt)

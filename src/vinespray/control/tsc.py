@@ -9,6 +9,7 @@ quantities are in the arm-base frame.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -70,12 +71,20 @@ class TaskSpaceController:
         """What the last solve did: status, iterations, manipulability, task scale."""
         return self.solver.info
 
+    def _period(self, dt: float | None) -> float:
+        """``dt`` [s], or the configured period when None; refuses a period that is not > 0."""
+        if dt is None:
+            return self.config.dt
+        if not 0.0 < dt < math.inf:
+            raise ValueError(f"dt = {dt}: the control period must be finite and > 0 s")
+        return dt
+
     def bounds(self, q: ArrayLike, dt: float | None = None) -> tuple[FloatArray, FloatArray]:
         """(lower, upper) joint velocity bounds (7,) [rad/s] at ``q`` for a period ``dt`` [s].
 
         Views of an internal buffer, overwritten by the next call.
         """
-        dt = self.config.dt if dt is None else dt
+        dt = self._period(dt)
         combine(self.position_limit, self.velocity_limit, q, dt, self._box)
         return self._lower, self._upper
 
@@ -136,9 +145,7 @@ class TaskSpaceController:
             v_x=v_x, v_z=v_z, y=float(p_arm_spray[1]), y_desired=y_d, roll=roll
         )
         qdot_d = self.posture_task.velocity(q)
-        lower, upper = self._bounds_cache.bounds(
-            q, q.tolist(), self.config.dt if dt is None else dt
-        )
+        lower, upper = self._bounds_cache.bounds(q, q.tolist(), self._period(dt))
         qdot = self._solve(q, jac, v_d, qdot_d, lower, upper)
         info = self.solver.info
         return TaskSpaceResult(

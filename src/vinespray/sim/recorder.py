@@ -48,7 +48,17 @@ class Recorder:
         pending = self._pending
         if not pending:
             return
-        block = np.array(pending, dtype=float)
+        bad: list[tuple[int, Exception]] = []
+        try:
+            block = np.array(pending, dtype=float)
+        except (TypeError, ValueError):  # a value that is not a number: keep every other row
+            good = []
+            for i, values in enumerate(pending):
+                try:
+                    good.append(np.array(values, dtype=float))
+                except (TypeError, ValueError) as exc:
+                    bad.append((self._stored + i, exc))
+            block = np.array(good).reshape(len(good), self.width)
         n, k = self._stored, block.shape[0]
         if n + k > self._data.shape[0]:
             grown = np.empty((max(2 * self._data.shape[0], n + k), self.width))
@@ -57,6 +67,9 @@ class Recorder:
         self._data[n : n + k] = block
         self._stored = n + k
         pending.clear()
+        if bad:
+            row, error = bad[0]
+            raise ValueError(f"recorder: row {row} dropped, a value is not a number ({error})")
 
     def column(self, name: str) -> FloatArray:
         """The recorded values of ``name``: (n,) for width 1, else (n, width) (a view)."""
