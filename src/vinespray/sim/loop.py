@@ -31,6 +31,7 @@ from vinespray.sim.sensors import FaultSchedule, Sensors
 log = logging.getLogger(__name__)
 
 STATUS_CODES = {status: i for i, status in enumerate(Status)}
+assert STATUS_CODES[Status.RUNNING] == 0  # (step_row takes the common case without a lookup)
 
 #: Columns of the trajectory, one row per control step (docs/trajectory.md describes them).
 LAYOUT: dict[str, int] = {
@@ -111,7 +112,7 @@ def step_row(
         cmd.v_base,
         *cmd.qdot.tolist(),
         float(cmd.pump),
-        float(STATUS_CODES[cmd.status]),
+        0.0 if cmd.status is Status.RUNNING else float(STATUS_CODES[cmd.status]),
         p_meas[0],
         p_meas[1],
         p_meas[2],

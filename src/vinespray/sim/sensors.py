@@ -49,7 +49,7 @@ class Sensors:
         c = self.config
         faults = self.faults
         if self._exact and not faults.faults:  # no noise, slip or fault: the true state
-            return Feedback(t=t, q=np.array(q, dtype=float), p_base=float(p_base), v_base=v_base)
+            return Feedback(t, q.astype(float), p_base, v_base)  # (astype copies)
         if faults.active("dropout", t):
             return None
         q_meas = q
