@@ -25,7 +25,6 @@ import dataclasses
 import itertools
 import json
 import logging
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -182,7 +181,7 @@ def simulate_constant_speed(config: RunConfig, row: Row) -> tuple[SimRun, float]
         mount_offset=(float(mount[0]), float(mount[1]), float(mount[2])),
         canopy_y=config.robot.canopy_y,
         config=config.controller,
-        deadline_clock=time.perf_counter if config.sim.real_time_deadlines else None,
+        deadline_clock=ctl0.deadline_clock,  # as build() set it from config.sim
     )
     run = run_closed_loop(config, row, arm=arm, controller=ctl, plant=plant)
     return run, speed
