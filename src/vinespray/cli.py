@@ -7,6 +7,7 @@ bad input), never a traceback (set ``VINESPRAY_DEBUG=1`` to see one).
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import os
 import sys
@@ -31,6 +32,11 @@ log = logging.getLogger("vinespray")
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 1
+
+#: modules that add their own sub-commands: each has ``register(subparsers)``, which adds its
+#: parsers with ``set_defaults(func=handler)``, ``handler(args) -> exit code``; they import
+#: their heavy dependencies inside the handler, so ``vinespray --help`` stays fast
+FEATURE_COMMANDS: tuple[str, ...] = ()
 
 
 class _Parser(argparse.ArgumentParser):
@@ -253,6 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("figure5", help="reproduce the paper's Figure 5 and Table 1")
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=cmd_figure5)
+
+    for module in FEATURE_COMMANDS:
+        importlib.import_module(module).register(sub)
     return parser
 
 
