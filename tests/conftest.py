@@ -7,9 +7,13 @@ from pathlib import Path
 import pytest
 
 from vinespray.config import RunConfig
+from vinespray.controller import SprayController
+from vinespray.robot import Gen3Sprayer
 from vinespray.row.io import load_row
 from vinespray.row.model import Row
 from vinespray.sim.config import SimConfig
+from vinespray.sim.loop import build_simulation
+from vinespray.sim.plants import Plant
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ROOT / "examples" / "rows"
@@ -30,3 +34,10 @@ def paper_row() -> Row:
 @pytest.fixture(scope="session")
 def kinematic_config() -> RunConfig:
     return RunConfig(sim=SimConfig(plant="kinematic"))
+
+
+def build(config: RunConfig, row: Row) -> tuple[Gen3Sprayer, SprayController, Plant]:
+    """The robot model, controller and plant of a simulated run, the robot at rest at the start
+    (for tests that step the loop themselves)."""
+    parts, plant = build_simulation(config, row)
+    return parts.arm, parts.controller, plant

@@ -17,8 +17,9 @@ from vinespray.config import RunConfig
 from vinespray.controller import Status
 from vinespray.report import bag
 from vinespray.row.io import load_row
+from vinespray.runlog import RunLog
 from vinespray.sim.config import FaultConfig
-from vinespray.sim.loop import SimRun, simulate
+from vinespray.sim.loop import simulate
 
 rosbags = pytest.importorskip("rosbags", reason="the bag writer needs the rosbags library")
 from rosbags.rosbag1 import Reader as Ros1Reader  # noqa: E402
@@ -39,7 +40,7 @@ PER_STEP = (
 
 
 @pytest.fixture(scope="module")
-def run() -> SimRun:
+def run() -> RunLog:
     """3 s of the short row with a stop request at 1 s (so the status changes)."""
     cfg = RunConfig()
     sim = dataclasses.replace(
@@ -52,7 +53,7 @@ def run() -> SimRun:
 
 
 @pytest.fixture(scope="module")
-def bags(run: SimRun, tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
+def bags(run: RunLog, tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     return bag.write_bags(run, tmp_path_factory.mktemp("bags"))
 
 
@@ -72,7 +73,7 @@ def test_writes_both_files_and_nothing_else(bags: list[Path]) -> None:
     assert bags[1].read_bytes()[:8] == b"\x89MCAP0\r\n"  # the MCAP magic
 
 
-def test_ros1_bag_topics_counts_and_values(run: SimRun, bags: list[Path]) -> None:
+def test_ros1_bag_topics_counts_and_values(run: RunLog, bags: list[Path]) -> None:
     c = run.columns
     n = c["t"].size
     msgs = _ros1_messages(bags[0])
@@ -84,7 +85,7 @@ def test_ros1_bag_topics_counts_and_values(run: SimRun, bags: list[Path]) -> Non
     stamps = np.array([t for t, _ in msgs["/joint_states"]]) * 1e-9
     np.testing.assert_allclose(stamps, c["t"], atol=1e-9)
     q = np.array([m.position for _, m in msgs["/joint_states"]])
-    np.testing.assert_array_equal(q, c["q"])
+    np.testing.assert_array_equal(q, c["q_true"])
     assert list(msgs["/joint_states"][0][1].name) == [f"joint_{i}" for i in range(1, 8)]
     qdot = np.array([m.data for _, m in msgs["/joint_group_velocity_controller/command"]])
     np.testing.assert_array_equal(qdot, c["qdot_cmd"])
@@ -93,8 +94,8 @@ def test_ros1_bag_topics_counts_and_values(run: SimRun, bags: list[Path]) -> Non
     pump = np.array([m.data for _, m in msgs["/pump"]])
     np.testing.assert_array_equal(pump, c["pump"] > 0.5)
     odom = msgs["/odom"][5][1]
-    assert odom.pose.pose.position.x == c["p_base"][5]
-    assert odom.twist.twist.linear.x == c["v_base"][5]
+    assert odom.pose.pose.position.x == c["p_base_true"][5]
+    assert odom.twist.twist.linear.x == c["v_base_true"][5]
     assert (odom.header.frame_id, odom.child_frame_id) == ("odom", "base_link")
     # the foliage band: one closed outline per segment, in the canopy plane
     markers = msgs["/vinespray/foliage"][0][1].markers
@@ -105,7 +106,7 @@ def test_ros1_bag_topics_counts_and_values(run: SimRun, bags: list[Path]) -> Non
     assert {p.y for p in pts} == {run.config.robot.canopy_y}
 
 
-def test_start_time_shifts_every_stamp(run: SimRun, tmp_path: Path) -> None:
+def test_start_time_shifts_every_stamp(run: RunLog, tmp_path: Path) -> None:
     start = 1_700_000_000.25  # [s] a wall-clock ROS time
     path = bag.write_ros1_bag(run, tmp_path / "run.bag", start_time=start)
     msgs = _ros1_messages(path)
@@ -116,13 +117,14 @@ def test_start_time_shifts_every_stamp(run: SimRun, tmp_path: Path) -> None:
     assert stamp.sec * 1_000_000_000 + stamp.nanosec == expected_ns
 
 
-def test_diagnostics_follow_the_status(run: SimRun, bags: list[Path]) -> None:
+def test_diagnostics_follow_the_status(run: RunLog, bags: list[Path]) -> None:
     msgs = _ros1_messages(bags[0])["/diagnostics"]
     times = np.array([t for t, _ in msgs]) * 1e-9
     entries = [m.status[0] for _, m in msgs]
     # every status change of the run is logged at its time, with its reason
     assert len(run.events) >= 3  # stopping, stopped, running again
-    for t_event, status, reason in run.events:
+    for t_event, status_enum, _fault, reason in run.events:
+        status = status_enum.value
         i = int(np.argmin(np.abs(times - t_event)))
         assert abs(times[i] - t_event) < 1e-9
         values = {kv.key: kv.value for kv in entries[i].values}
@@ -134,10 +136,10 @@ def test_diagnostics_follow_the_status(run: SimRun, bags: list[Path]) -> None:
     dt = run.config.controller.control_dt
     assert np.diff(times).max() <= bag.STATUS_PERIOD + dt + 1e-9
     assert times[-1] >= run.columns["t"][-1] - bag.STATUS_PERIOD - dt
-    assert Status.STOPPED.value in {e[1] for e in run.events}
+    assert Status.STOPPED.value in {e.status.value for e in run.events}
 
 
-def test_mcap_read_by_the_mcap_library(run: SimRun, bags: list[Path]) -> None:
+def test_mcap_read_by_the_mcap_library(run: RunLog, bags: list[Path]) -> None:
     reader_mod = pytest.importorskip("mcap.reader", reason="needs the mcap library")
     ts = get_typestore(Stores.ROS2_HUMBLE)
     counts: dict[str, int] = {}
@@ -164,10 +166,10 @@ def test_mcap_read_by_the_mcap_library(run: SimRun, bags: list[Path]) -> None:
                 q.append(msg.position)
     n = run.columns["t"].size
     assert all(counts[topic] == n for topic in PER_STEP)
-    np.testing.assert_array_equal(np.array(q), run.columns["q"])
+    np.testing.assert_array_equal(np.array(q), run.columns["q_true"])
 
 
-def test_mcap_read_by_rosbags(run: SimRun, bags: list[Path]) -> None:
+def test_mcap_read_by_rosbags(run: RunLog, bags: list[Path]) -> None:
     from rosbags.rosbag2 import Reader
 
     try:
@@ -220,7 +222,7 @@ with rosbag.Bag(sys.argv[1]) as b:
 
 
 @needs_rosbag
-def test_debian_rosbag_reads_the_bag(run: SimRun, bags: list[Path]) -> None:
+def test_debian_rosbag_reads_the_bag(run: RunLog, bags: list[Path]) -> None:
     out = subprocess.run(
         [str(DEBIAN_PYTHON), "-c", READ_WITH_ROSBAG, str(bags[0])],
         capture_output=True,
@@ -238,7 +240,7 @@ def test_debian_rosbag_reads_the_bag(run: SimRun, bags: list[Path]) -> None:
     # the bag's definitions are ROS's own standard messages (same MD5 as Debian's)
     for ours, debian in got["md5"].values():
         assert ours == debian
-    assert got["q0"] == run.columns["q"][0].tolist()
+    assert got["q0"] == run.columns["q_true"][0].tolist()
     assert got["start"] == pytest.approx(run.columns["t"][0])
     assert got["end"] == pytest.approx(run.columns["t"][-1])
 
@@ -261,11 +263,11 @@ def test_rosbag_info_command(bags: list[Path]) -> None:
 
 
 def test_a_failed_write_leaves_nothing(
-    run: SimRun, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    run: RunLog, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     original = bag.run_messages
 
-    def broken(r: SimRun, m: object, **kw: float):  # type: ignore[no-untyped-def]
+    def broken(r: RunLog, m: object, **kw: float):  # type: ignore[no-untyped-def]
         for i, item in enumerate(original(r, m, **kw)):  # type: ignore[arg-type]
             if i == 500:
                 raise RuntimeError("disk full")

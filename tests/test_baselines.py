@@ -10,11 +10,7 @@ import pytest
 
 from vinespray.config import RunConfig
 from vinespray.errors import ConfigError
-from vinespray.mpc import MPCConfig
-from vinespray.reference import ReferenceConfig, lawnmower
-from vinespray.row import Row, make_segment
-from vinespray.spray import NozzleConfig, deposit, nominal_dose, spray_metrics
-from vinespray.spray.baselines import (
+from vinespray.experiments.baselines import (
     ArmRange,
     ConstantSpeedPlanner,
     arm_keeps_up,
@@ -25,6 +21,10 @@ from vinespray.spray.baselines import (
     max_constant_speed,
     waiting_reference,
 )
+from vinespray.mpc import MPCConfig
+from vinespray.reference import ReferenceConfig, lawnmower
+from vinespray.row import Row, make_segment
+from vinespray.spray import NozzleConfig, deposit, nominal_dose, spray_metrics
 
 INSTANT = NozzleConfig(pump_on_delay_s=0.0, pump_off_delay_s=0.0, flow_time_constant_s=0.0)
 

@@ -149,7 +149,7 @@ def test_out_never_replaces_a_users_directory(tmp_path: Path) -> None:
     line = _one_line_error(
         _run_cli("run", str(SHORT_ROW), "--out", str(mine), "--plant", "kinematic")
     )
-    assert "not a vinespray output directory" in line
+    assert "not a vinespray output folder" in line
     assert (mine / "chapter1.txt").read_text(encoding="utf-8") == "precious"
 
 

@@ -14,29 +14,30 @@ from vinespray.config import RunConfig, paper_config
 from vinespray.controller import Status
 from vinespray.report.metrics import run_metrics
 from vinespray.row.model import Row
+from vinespray.runlog import RunLog
 from vinespray.sim.config import SensorConfig, SimConfig
-from vinespray.sim.loop import STATUS_CODES, SimRun, simulate
+from vinespray.sim.loop import simulate
 
 GOLDEN = Path(__file__).with_name("golden") / "short_row_kinematic.json"
 
 
 @pytest.fixture(scope="module")
-def kinematic_run(short_row: Row, kinematic_config: RunConfig) -> SimRun:
+def kinematic_run(short_row: Row, kinematic_config: RunConfig) -> RunLog:
     return simulate(kinematic_config, short_row)
 
 
-def test_run_finishes_the_row_at_rest(kinematic_run: SimRun) -> None:
+def test_run_finishes_the_row_at_rest(kinematic_run: RunLog) -> None:
     c = kinematic_run.columns
     assert kinematic_run.finished
-    assert c["status"][-1] == STATUS_CODES[Status.FINISHED]
+    assert c["status"][-1] == Status.FINISHED.code
     assert c["v_base_cmd"][-1] == 0.0 and not c["qdot_cmd"][-1].any()
     # the spray frame has passed the last segment's end
     end_offset = kinematic_run.config.reference.end_offset  # last stroke this far inside
-    assert c["p_spray"][:, 0].max() >= kinematic_run.row.end - end_offset - 0.02
-    assert all(status != "stopping" for _, status, _ in kinematic_run.events)
+    assert c["p_spray_true"][:, 0].max() >= kinematic_run.row.end - end_offset - 0.02
+    assert all(e.status is not Status.STOPPING for e in kinematic_run.events)
 
 
-def test_tracking_limits_and_base_adaptation(kinematic_run: SimRun) -> None:
+def test_tracking_limits_and_base_adaptation(kinematic_run: RunLog) -> None:
     m = run_metrics(kinematic_run)
     opt = m["tracking_mm"]["vs_optimal"]
     assert opt["rms"]["total"] <= 1.0
@@ -50,18 +51,16 @@ def test_tracking_limits_and_base_adaptation(kinematic_run: SimRun) -> None:
     assert speed["gaps_mean"] >= 1.2 * speed["tallest_foliage_mean"]
 
 
-def test_pump_follows_the_foliage(kinematic_run: SimRun) -> None:
+def test_pump_follows_the_foliage(kinematic_run: RunLog) -> None:
     c = kinematic_run.columns
     x, z = c["p_spray_meas"][:, 0], c["p_spray_meas"][:, 2]
     inside = kinematic_run.row.contains(x, z)
-    running = (c["status"] == STATUS_CODES[Status.RUNNING]) & (
-        c["tau"] <= kinematic_run.reference.duration
-    )
+    running = (c["status"] == Status.RUNNING.code) & (c["tau"] <= kinematic_run.reference.duration)
     assert np.array_equal(c["pump"][running] > 0.5, inside[running])
     assert c["pump"][~running].max(initial=0.0) == 0.0 or inside[~running].any()
 
 
-def test_metrics_match_the_stored_golden_run(kinematic_run: SimRun) -> None:
+def test_metrics_match_the_stored_golden_run(kinematic_run: RunLog) -> None:
     """Regression guard: key metrics of the short row on the kinematic plant stay where they
     were when the golden file was written (regenerate it on purpose with VINESPRAY_GOLDEN=1)."""
     m = run_metrics(kinematic_run)
@@ -104,7 +103,7 @@ def test_paper_setup_runs_at_ten_hertz(short_row: Row) -> None:
     assert run.finished
     dt = np.diff(run.columns["t"])
     assert np.allclose(dt, 0.1)
-    running = run.columns["status"] == STATUS_CODES[Status.RUNNING]
+    running = run.columns["status"] == Status.RUNNING.code
     assert run.columns["mpc_solved"][running].all()
 
 

@@ -11,14 +11,14 @@ import pytest
 
 from vinespray.cli import main
 from vinespray.config import RunConfig
-from vinespray.report.compare import (
+from vinespray.experiments.compare import (
     LABELS,
     Comparison,
     compare,
     least_waste_at,
     sweep,
-    write_comparison,
 )
+from vinespray.report.comparison import write_comparison
 from vinespray.row import Row, load_row
 
 ROWS = Path(__file__).resolve().parents[1] / "examples" / "rows"
@@ -58,6 +58,7 @@ def test_outputs_are_written_whole(short_comparison: Comparison, tmp_path: Path)
     out = tmp_path / "cmp"
     write_comparison(short_comparison, out)
     assert sorted(p.name for p in out.iterdir()) == [
+        ".vinespray-files.json",
         "comparison.json",
         "comparison.md",
         "dose_maps.png",

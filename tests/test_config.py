@@ -68,7 +68,7 @@ def test_bad_values_name_the_field(data: object, needle: str) -> None:
 def test_load_config_names_the_file(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("mpc: {horizon: [\n", encoding="utf-8")
-    with pytest.raises(ConfigError, match=r"bad\.yaml: not valid YAML"):
+    with pytest.raises(ConfigError, match=r"bad\.yaml: line 2, column 1: invalid YAML"):
         load_config(bad)
     with pytest.raises(ConfigError, match=r"missing\.yaml: cannot read"):
         load_config(tmp_path / "missing.yaml")

@@ -7,13 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vinespray.report.figure5 import (
-    PNG_NAME,
-    TABLE_NAME,
-    figure5_cases,
-    figure5_reference,
-    write_figure5,
-)
+from vinespray.experiments.figure5 import figure5_cases, figure5_reference
+from vinespray.report.figure5 import PNG_NAME, TABLE_NAME, write_figure5
 
 
 @pytest.fixture(scope="module")

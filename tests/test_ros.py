@@ -24,13 +24,14 @@ from typing import Any
 import numpy as np
 import pytest
 
+from conftest import build
 from vinespray.config import RunConfig
 from vinespray.controller import Status
 from vinespray.report.metrics import run_metrics
 from vinespray.report.trajectory import read_trajectory_csv
 from vinespray.ros.local import LocalRos
 from vinespray.row.io import load_row
-from vinespray.sim.loop import build, simulate
+from vinespray.sim.loop import simulate
 
 try:
     import rospy  # noqa: F401

@@ -8,23 +8,25 @@ import re
 import numpy as np
 import pytest
 
+from conftest import build
 from vinespray.config import RunConfig
 from vinespray.controller import Status
 from vinespray.controller.types import Feedback
 from vinespray.report.metrics import limit_violations
 from vinespray.row.model import Row
+from vinespray.runlog import RunLog
 from vinespray.sim.config import FaultConfig, SimConfig
-from vinespray.sim.loop import STATUS_CODES, SimRun, build, simulate
+from vinespray.sim.loop import simulate
 
-STOPPED = (STATUS_CODES[Status.STOPPING], STATUS_CODES[Status.STOPPED])
+STOPPED = (Status.STOPPING.code, Status.STOPPED.code)
 
 
-def _run(row: Row, *faults: FaultConfig, max_duration: float = 0.0) -> SimRun:
+def _run(row: Row, *faults: FaultConfig, max_duration: float = 0.0) -> RunLog:
     sim = SimConfig(plant="kinematic", faults=faults, max_duration=max_duration)
     return simulate(RunConfig(sim=sim), row)
 
 
-def _check_commands(run: SimRun) -> None:
+def _check_commands(run: RunLog) -> None:
     c = run.columns
     assert sum(limit_violations(run).values()) == 0
     for name in ("v_base_cmd", "qdot_cmd"):
@@ -36,8 +38,8 @@ def _check_commands(run: SimRun) -> None:
     assert not (c["pump"][stopped] > 0).any(), "pump on while stopping or stopped"
 
 
-def _reasons(run: SimRun, status: str) -> list[str]:
-    return [reason for _, s, reason in run.events if s == status]
+def _reasons(run: RunLog, status: str) -> list[str]:
+    return [e.reason for e in run.events if e.status.value == status]
 
 
 @pytest.mark.parametrize(
@@ -56,8 +58,8 @@ def test_fault_stops_safely_then_resumes_and_finishes(
     _check_commands(run)
     stops = _reasons(run, "stopping")
     assert stops and reason in stops[0]
-    assert "stopped" in [s for _, s, _ in run.events]
-    t_stop = next(t for t, s, _ in run.events if s == "stopping")
+    assert "stopped" in [e.status.value for e in run.events]
+    t_stop = next(e.t for e in run.events if e.status is Status.STOPPING)
     assert fault.start <= t_stop <= fault.start + 0.25
     assert run.finished, run.events
 
@@ -68,9 +70,9 @@ def test_stop_request_without_resume_holds_still(short_row: Row) -> None:
     assert not run.finished
     c = run.columns
     late = c["t"] > 8.0
-    assert (c["status"][late] == STATUS_CODES[Status.STOPPED]).all()
+    assert (c["status"][late] == Status.STOPPED.code).all()
     assert not c["qdot_cmd"][late].any() and not c["v_base_cmd"][late].any()
-    assert np.ptp(c["p_base"][late]) == 0.0
+    assert np.ptp(c["p_base_true"][late]) == 0.0
 
 
 def test_odometry_jump_degrades_and_replans(short_row: Row) -> None:

@@ -1,4 +1,4 @@
-"""The ``vinespray`` command line: run, compare, validate, config, figure5.
+"""The vinespray command line: run, report, compare, validate, config, figure5 and more.
 
 Every error a user can cause is reported as one line on stderr with a non-zero exit code (2 for
 bad input), never a traceback (set ``VINESPRAY_DEBUG=1`` to see one).
@@ -14,7 +14,7 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 # One BLAS thread: the controller's matrices are small, and BLAS threads on a 2-core machine
 # only add latency (set before numpy is first imported; the user's own setting wins).
@@ -22,7 +22,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 from vinespray import __version__  # noqa: E402
-from vinespray.errors import VinesprayError  # noqa: E402
+from vinespray.errors import ConfigError, VinesprayError  # noqa: E402
 
 if TYPE_CHECKING:
     from vinespray.config import RunConfig
@@ -32,6 +32,9 @@ log = logging.getLogger("vinespray")
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 1
+EXIT_RUN_FAILED = 1  # with --strict: the run went wrong (run_problems)
+#: the presets' names (:data:`vinespray.config.PRESETS` is the registry; a test checks they agree)
+PRESET_NAMES = ("default", "paper")
 
 #: modules that add their own sub-commands: each has ``register(subparsers)``, which adds its
 #: parsers with ``set_defaults(func=handler)``, ``handler(args) -> exit code``; they import
@@ -67,6 +70,12 @@ class Progress:
         )
         sys.stderr.flush()
 
+    def restart(self, label: str) -> None:
+        """Start over for the next stage (``label``) on the same line."""
+        self.label = label
+        self._t0 = time.perf_counter()
+        self(0.0)
+
     def close(self) -> None:
         if self.enabled:
             sys.stderr.write("\r" + " " * 70 + "\r")
@@ -74,85 +83,153 @@ class Progress:
 
 
 def _load(args: argparse.Namespace) -> tuple[Row, RunConfig]:
-    from vinespray.config import PRESETS, load_config
+    from vinespray.config import run_config
     from vinespray.row.io import load_row
 
     row = load_row(args.row)
-    config = load_config(args.config) if args.config else PRESETS[args.preset]()
+    config = run_config(args.config, preset=args.preset)
+    if getattr(args, "plant", None):
+        import dataclasses
+
+        config = config.replace(sim=dataclasses.replace(config.sim, plant=args.plant))
     return row, config
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    import dataclasses
-
-    from vinespray.config import paper_config, paper_reference
+def _warn_row(row: Row, config: RunConfig) -> None:
     from vinespray.feasibility import check_row
+
+    for warning in check_row(row, config):
+        log.warning("%s", warning)
+
+
+#: a run whose coverage falls below this, or whose spray frame is farther than this from its
+#: reference (RMS), has gone wrong: it ends with a warning (and exit 1 with --strict)
+COVERAGE_MIN = 0.90
+REFERENCE_RMS_MAX_MM = 20.0
+
+
+def run_problems(metrics: dict[str, Any], config: RunConfig) -> list[str]:
+    """What went wrong in a run, each with its likely cause (empty for a good run)."""
+    problems = []
+    if not metrics["finished"]:
+        problems.append("the controller did not finish the row (see the status in report.md)")
+    ref_rms = metrics["tracking_mm"]["vs_reference"]["rms"]["total"]
+    if ref_rms > REFERENCE_RMS_MAX_MM:
+        mpc = config.mpc
+        problems.append(
+            f"the spray frame was {ref_rms:.0f} mm RMS off its reference (more than "
+            f"{REFERENCE_RMS_MAX_MM:g}): the MPC cannot follow it; likely mpc.horizon = "
+            f"{mpc.horizon} too short, reference.speed = {config.reference.speed:g} m/s too fast "
+            "for mpc.u_max, or the tracking weight mpc.w_track too low"
+        )
+    spray = metrics.get("spray")
+    if spray is not None and spray["coverage"] < COVERAGE_MIN:
+        problems.append(
+            f"coverage {100 * spray['coverage']:.1f} % is under {100 * COVERAGE_MIN:.0f} %: "
+            "likely reference.spray_width too wide for the nozzle, offsets too large, or the "
+            "tracking problem above"
+        )
+    return problems
+
+
+def _summary(name: str, metrics: dict[str, Any], out: str) -> str:
+    spray = metrics.get("spray", {})
+    ref = metrics["tracking_mm"]["vs_reference"]["rms"]["total"]
+    opt = metrics["tracking_mm"]["vs_optimal"]["rms"]["total"]
+    state = "finished" if metrics["finished"] else "NOT finished"
+    cover = (
+        f"coverage {100 * spray['coverage']:.1f} %, waste {100 * spray['waste']:.1f} %, "
+        if spray
+        else ""
+    )
+    return (
+        f"{name}: {state} in {metrics['duration_s']:.1f} s, {cover}tracking {ref:.1f} mm RMS vs "
+        f"the reference ({opt:.2f} vs the plan), {metrics['realtime_factor']:.0f}x real time "
+        f"-> {out}/report.md"
+    )
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from vinespray.config import paper_config, paper_reference
     from vinespray.io_util import check_replaceable
     from vinespray.report.run_report import write_run_report
     from vinespray.sim.loop import simulate
 
     row, config = _load(args)
     check_replaceable(args.out)  # before minutes of simulation, not after
-    if args.plant:
-        config = config.replace(sim=dataclasses.replace(config.sim, plant=args.plant))
-    for warning in check_row(row, config):
-        log.warning("%s", warning)
-    progress = Progress(f"spraying {row.name or args.row}", enabled=not args.quiet)
+    _warn_row(row, config)
+    name = row.name or Path(args.row).stem
+    progress = Progress(f"spraying {name}", enabled=not args.quiet)
     try:
         run = simulate(config, row, progress=progress)
         paper_run = None
-        if not args.no_paper:
-            paper = paper_config()
+        if not args.no_paper and config.preset != "paper":
             # the paper's reference, MPC, gains and rates on this robot, plant and nozzle
-            paper = paper.replace(
+            paper = paper_config().replace(
                 sim=config.sim,
                 robot=config.robot,
                 nozzle=config.nozzle,
                 deposition=config.deposition,
                 reference=paper_reference(config.nozzle),
             )
-            progress.label = "paper set-up (10 Hz)"
+            progress.restart("paper set-up (10 Hz)")
             paper_run = simulate(paper, row, progress=progress)
+        progress.restart("writing the report")
+        metrics = write_run_report(
+            run,
+            args.out,
+            paper_run=paper_run,
+            title=f"vinespray run: {name}",
+            bags=args.bag,
+            progress=progress,
+        )
     finally:
         progress.close()
-    metrics = write_run_report(
-        run,
-        args.out,
-        paper_run=paper_run,
-        title=f"vinespray run: {row.name or Path(args.row).stem}",
-        bags=args.bag,
-    )
-    opt = metrics["tracking_mm"]["vs_optimal"]
-    speed = metrics["base_speed_mps"]
-    spray = metrics["spray"]
-    print(
-        f"{row.name or args.row}: {'finished' if metrics['finished'] else 'NOT finished'} in "
-        f"{metrics['duration_s']:.1f} s, tracking vs p_S* {opt['rms']['total']:.2f} mm RMS "
-        f"({opt['max']['total']:.2f} max), base {speed['gaps_mean']:.2f} m/s in gaps vs "
-        f"{speed['tallest_foliage_mean']:.2f} in the tallest foliage, coverage "
-        f"{100 * spray['coverage']:.1f} %, waste {100 * spray['waste']:.1f} %, "
-        f"{metrics['realtime_factor']:.0f}x real time -> {args.out}/report.md"
-    )
-    return 0 if metrics["finished"] else 3
+    print(_summary(name, metrics, args.out))
+    problems = run_problems(metrics, config)
+    for problem in problems:
+        log.warning("%s", problem)
+    if problems and args.strict:
+        return EXIT_RUN_FAILED
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from vinespray.io_util import check_replaceable
+    from vinespray.report.run_report import write_run_report
+    from vinespray.runlog import read_log
+
+    check_replaceable(args.out)
+    run = read_log(args.log_dir)
+    name = run.row.name or Path(args.log_dir).name
+    progress = Progress("writing the report", enabled=not args.quiet)
+    try:
+        metrics = write_run_report(
+            run, args.out, title=f"vinespray {run.source} run: {name}", progress=progress
+        )
+    finally:
+        progress.close()
+    print(_summary(name, metrics, args.out))
+    return 0
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from vinespray.feasibility import check_row
+    from vinespray.experiments.compare import compare, sweep
     from vinespray.io_util import check_replaceable
-    from vinespray.report.compare import compare, sweep, write_comparison
+    from vinespray.report.comparison import write_comparison
 
     row, config = _load(args)
     check_replaceable(args.out)
-    for warning in check_row(row, config):
-        log.warning("%s", warning)
+    _warn_row(row, config)
     quiet = args.quiet or not sys.stderr.isatty()
 
     def say(label: str) -> None:
         if not quiet:
             sys.stderr.write(f"vinespray compare: {label}\n")
 
-    comp = compare(row, config, plant=args.plant, progress=say)
+    comp = compare(row, config, progress=say)
     points = sweep(row, comp.config, progress=say) if args.sweep else None
+    say("writing the comparison")
     write_comparison(comp, args.out, sweep_points=points)
     for res in comp.results.values():
         m = res.metrics
@@ -166,12 +243,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from vinespray.feasibility import check_row
-
     row, config = _load(args)
-    warnings = check_row(row, config)
-    for w in warnings:
-        print(f"warning: {w}")
+    _warn_row(row, config)
     print(
         f"{args.row}: ok, {len(row.segments)} segment(s), {row.length:.2f} m, "
         f"{row.foliage_area:.2f} m² of foliage between {row.z_min:.2f} and {row.z_max:.2f} m"
@@ -180,13 +253,18 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_config(args: argparse.Namespace) -> int:
-    from vinespray.config import PRESETS, config_to_yaml, load_config
+    from vinespray.config import config_to_yaml, load_config, preset_config, run_config
 
     if args.check:
         load_config(args.check)
         print(f"{args.check}: ok")
         return 0
-    sys.stdout.write(config_to_yaml(PRESETS[args.preset]()))
+    if args.resolved:
+        sys.stdout.write(config_to_yaml(run_config(args.config, preset=args.preset)))
+        return 0
+    if args.config:
+        raise ConfigError("config: --config goes with --resolved (or use --check FILE)")
+    sys.stdout.write(config_to_yaml(preset_config(args.preset), derived_as_auto=True))
     return 0
 
 
@@ -199,20 +277,23 @@ def cmd_figure5(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="vinespray", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="vinespray", description=__doc__.splitlines()[0].replace("``", ""))
     parser.add_argument("--version", action="version", version=f"vinespray {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    def with_row(p: argparse.ArgumentParser) -> None:
-        p.add_argument("row", help="row description (.yaml or .csv)")
-        p.add_argument("--config", help="run configuration (YAML); default: built-in defaults")
+    def with_preset(p: argparse.ArgumentParser) -> None:
         p.add_argument(
             "--preset",
-            choices=("default", "paper"),
+            choices=PRESET_NAMES,
             default="default",
             help="settings to start from when no --config is given",
         )
+
+    def with_row(p: argparse.ArgumentParser) -> None:
+        p.add_argument("row", help="row description (.yaml or .csv)")
+        p.add_argument("--config", help="run configuration (YAML); default: built-in defaults")
+        with_preset(p)
 
     def with_simulation(p: argparse.ArgumentParser) -> None:
         with_row(p)
@@ -231,8 +312,21 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also write the run as a ROS 1 bag and MCAP (run.bag, run.mcap)",
     )
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 1 when the run went wrong (not finished, coverage < 90 %%, off its reference)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "report", help="the report of a run log (a run's --out folder or a ROS ~log_dir)"
+    )
+    p.add_argument("log_dir", help="folder with log.json, trajectory.csv, config.yaml, row.yaml")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser(
         "compare", help="vinespray beside a constant-speed arm and two booms on one row"
@@ -250,9 +344,21 @@ def build_parser() -> argparse.ArgumentParser:
     with_row(p)
     p.set_defaults(func=cmd_validate)
 
-    p = sub.add_parser("config", help="print the default configuration, or check a file")
-    p.add_argument("--print-defaults", action="store_true", help="print every setting as YAML")
-    p.add_argument("--preset", choices=("default", "paper"), default="default")
+    p = sub.add_parser(
+        "config", help="print the default configuration, what a run would use, or check a file"
+    )
+    p.add_argument(
+        "--print-defaults",
+        action="store_true",
+        help="print every setting as YAML with its unit; derived ones as auto (the default)",
+    )
+    p.add_argument(
+        "--resolved",
+        action="store_true",
+        help="print every setting a run would use (with --config FILE: that file's)",
+    )
+    p.add_argument("--config", metavar="FILE", help="with --resolved: the file to resolve")
+    with_preset(p)
     p.add_argument("--check", metavar="FILE", help="validate a configuration file")
     p.set_defaults(func=cmd_config)
 
@@ -268,6 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    for level in (logging.DEBUG, logging.INFO, logging.WARNING, logging.ERROR):
+        logging.addLevelName(level, logging.getLevelName(level).lower())
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="vinespray: %(levelname)s: %(message)s",

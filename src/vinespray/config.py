@@ -1,13 +1,25 @@
 """The whole run's settings in one frozen tree, loaded from one YAML file.
 
 Every section is the settings dataclass of its layer; unknown keys are rejected and errors name
-the dotted field, e.g. ``mpc.horizon = 0: must be >= 1``. ``vinespray config --print-defaults``
-prints the defaults as YAML.
+the dotted field, e.g. ``mpc.horizon = 0: must be >= 1``.
+
+Some settings follow from others unless they are set: the reference's stroke spacing, offsets,
+lead-out and boundary-pass speed from the nozzle and the path speed (:data:`DERIVED`). A file may
+give such a field the value ``auto`` (as ``vinespray config --print-defaults`` prints them) to
+keep it derived; ``vinespray config --resolved`` prints what a run would use. A file carries the
+layout's ``version`` (:data:`CONFIG_VERSION`); a file without one is read as the first layout.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
+import inspect
+import logging
+import math
+import textwrap
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,19 +45,29 @@ from vinespray.spray.nozzle import NozzleConfig, footprint_radius, reference_for
 COVERAGE_MPC = MPCConfig(w_track=8000.0, w_accel=(80.0, 2.0, 2.0), w_arm_offset=1.0)
 
 
-def default_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
+log = logging.getLogger(__name__)
+
+#: The layout of configuration files this version writes and reads (``version:``).
+CONFIG_VERSION = 2
+#: The value that keeps a derived setting derived.
+AUTO = "auto"
+
+
+def default_reference(nozzle: NozzleConfig | None = None, *, speed: float = 0.3) -> ReferenceConfig:
     """The run's default reference: the edge-covering pattern derived from the nozzle's
-    footprint (:func:`vinespray.spray.reference_for_nozzle`)."""
-    return reference_for_nozzle(nozzle or NozzleConfig())
+    footprint for the path speed ``speed`` [m/s] (:func:`vinespray.spray.reference_for_nozzle`)."""
+    return reference_for_nozzle(nozzle or NozzleConfig(), speed=speed)
 
 
-def paper_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
+def paper_reference(nozzle: NozzleConfig | None = None, *, speed: float = 0.3) -> ReferenceConfig:
     """The paper's plain lawnmower (no boundary pass, strokes at the segment ends), its stroke
     spacing derived from the nozzle's footprint and its height offset a quarter of the footprint
-    radius."""
+    radius; ``speed`` [m/s] the path speed."""
     noz = nozzle or NozzleConfig()
     width = reference_for_nozzle(noz).spray_width
-    return ReferenceConfig(spray_width=width, height_offset=round(0.25 * footprint_radius(noz), 4))
+    return ReferenceConfig(
+        spray_width=width, height_offset=round(0.25 * footprint_radius(noz), 4), speed=speed
+    )
 
 
 @dataclass(frozen=True)
@@ -55,7 +77,7 @@ class RunConfig:
 
     The defaults are chosen for coverage: the edge-covering reference of the default nozzle
     (:func:`default_reference`) and the tighter-tracking :data:`COVERAGE_MPC`. :func:`paper_config`
-    is the paper's set-up.
+    is the paper's set-up. ``preset`` names the preset it was built from (its derivation rules).
     """
 
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -68,8 +90,11 @@ class RunConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     nozzle: NozzleConfig = field(default_factory=NozzleConfig)
     deposition: DepositionConfig = field(default_factory=DepositionConfig)
+    preset: str = "default"
 
     def __post_init__(self) -> None:
+        if self.preset not in PRESETS:
+            raise ConfigError(f"preset = {self.preset!r}: expected one of {', '.join(PRESETS)}")
         robot_d = self.robot.sprayer.spray_distance
         if self.nozzle.spray_distance != robot_d:
             raise ConfigError(
@@ -85,10 +110,34 @@ class RunConfig:
                 f"{self.controller.control_dt:g} s (controller.control_rate = "
                 f"{self.controller.control_rate:g} Hz) into whole physics steps"
             )
+        ref, cap = self.reference, self.robot.spray_speed_max
+        for name, speed in (("speed", ref.speed), ("boundary_speed", ref.boundary_speed_or_speed)):
+            if speed > cap + 1e-12:
+                raise ConfigError(
+                    f"reference.{name} = {speed:g}: faster than the spray frame may move "
+                    f"(robot.spray_speed_max = {cap:g} m/s)"
+                )
+        need = min_horizon_s(self)
+        have = self.mpc.horizon * self.mpc.dt
+        if have < need - 1e-9:
+            raise ConfigError(
+                f"mpc.horizon = {self.mpc.horizon}: {have:g} s ahead is too short to plan a "
+                f"stroke and a turn at reference.speed = {ref.speed:g} m/s (needs >= "
+                f"{math.ceil(need / self.mpc.dt - 1e-9)} steps of {self.mpc.dt:g} s)"
+            )
 
     def replace(self, **sections: Any) -> RunConfig:
         """A copy with whole sections replaced."""
         return dataclasses.replace(self, **sections)
+
+
+def min_horizon_s(config: RunConfig) -> float:
+    """[s] the shortest MPC horizon that plans a stroke and a turn: the time to cross one stroke
+    spacing at the path speed plus the time to stop from it at the arm's weakest acceleration
+    bound (a shorter plan does not see the next corner before it must brake for it)."""
+    ref, mpc = config.reference, config.mpc
+    accel = min(-mpc.u_min[1], mpc.u_max[1], -mpc.u_min[2], mpc.u_max[2])
+    return ref.spray_width / ref.speed + ref.speed / accel
 
 
 def paper_config() -> RunConfig:
@@ -100,32 +149,115 @@ def paper_config() -> RunConfig:
         mpc=MPCConfig(),
         tsc=TaskSpaceConfig(),
         controller=ControllerConfig(control_rate=10.0, plan_feedback=0.0),
+        preset="paper",
     )
 
 
-PRESETS = {"default": RunConfig, "paper": paper_config}
-#: how each preset derives its reference from the nozzle
-_REFERENCE_FOR = {"default": default_reference, "paper": paper_reference}
+@dataclass(frozen=True)
+class Preset:
+    """A named starting point: its settings and how it derives the reference."""
+
+    describe: str
+    build: Callable[[], RunConfig]
+    reference: Callable[..., ReferenceConfig]  # (nozzle, *, speed) -> derived reference
+
+
+#: The presets, by name: the one registry the CLI, the ROS nodes and files (``preset:``) read.
+PRESETS: dict[str, Preset] = {
+    "default": Preset("the coverage-first defaults", RunConfig, default_reference),
+    "paper": Preset(
+        "the paper's set-up (10 Hz, its weights and plain lawnmower)", paper_config, paper_reference
+    ),
+}
+
+#: Settings derived from others unless set (``auto`` in a file keeps them derived).
+DERIVED: dict[str, tuple[str, ...]] = {
+    "reference": (
+        "spray_width",
+        "height_offset",
+        "end_offset",
+        "boundary_offset",
+        "corner_offset",
+        "boundary_speed",
+        "lead_out",
+    ),
+}
+
+#: Settings renamed or removed since the first layout (a file without ``version``): old dotted
+#: key -> (new dotted key or None, what to do).
+MIGRATIONS: dict[str, tuple[str | None, str]] = {}
+
+
+def preset_config(name: str = "default") -> RunConfig:
+    """The settings of the preset ``name`` (:data:`PRESETS`)."""
+    if name not in PRESETS:
+        raise ConfigError(f"preset = {name!r}: expected one of {', '.join(PRESETS)}")
+    return PRESETS[name].build()
+
+
+def run_config(path: str | Path | None, *, preset: str = "default") -> RunConfig:
+    """The settings of a run: the YAML file ``path``, or the preset's when there is none."""
+    return load_config(path) if path else preset_config(preset)
 
 
 def load_config(path: str | Path) -> RunConfig:
-    """Read a YAML run configuration; missing sections and fields take their defaults.
+    """Read a YAML run configuration; missing sections and fields take their defaults (or are
+    derived, :data:`DERIVED`).
 
     An optional top-level ``preset: paper`` starts from a named preset instead of the defaults.
     """
+    from vinespray.row.io import strict_yaml  # one strict YAML reader for rows and settings
+
     source = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{source}: cannot read: {exc}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML: {' '.join(str(exc).split())}") from None
+    except FileNotFoundError:
+        raise ConfigError(f"{source}: no such configuration file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{source}: is a folder, not a configuration file") from None
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{source}: cannot read: not UTF-8 text") from None
+    data = strict_yaml(text, source=source, error=ConfigError)
     try:
         return config_from_mapping(data)
     except ConfigError as exc:
         raise ConfigError(f"{source}: {exc}") from None
+
+
+def _strip_auto(data: dict[str, Any], path: str = "") -> dict[str, Any]:
+    """``data`` without the ``auto`` values of derived fields (an ``auto`` anywhere else is an
+    error naming the field)."""
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        dotted = f"{path}.{key}" if path else str(key)
+        if isinstance(value, dict):
+            out[key] = _strip_auto(value, dotted)
+        elif value == AUTO:
+            section, _, name = dotted.partition(".")
+            if name not in DERIVED.get(section, ()):
+                raise ConfigError(f"{dotted} = 'auto': only derived settings can be auto")
+        else:
+            out[key] = value
+    return out
+
+
+def _migrate(data: dict[str, Any]) -> dict[str, Any]:
+    """A first-layout mapping in today's layout (notes logged), or an error naming the new key."""
+    for old, (new, what) in MIGRATIONS.items():
+        section, _, name = old.partition(".")
+        sect = data.get(section)
+        if isinstance(sect, dict) and name in sect:
+            if new is None:
+                raise ConfigError(
+                    f"{old}: no longer a setting ({what}); set version: {CONFIG_VERSION}"
+                )
+            value = sect.pop(name)
+            new_section, _, new_name = new.partition(".")
+            data.setdefault(new_section, {})[new_name] = value
+            log.warning("%s is now %s (%s)", old, new, what)
+    return data
 
 
 def config_from_mapping(data: Any) -> RunConfig:
@@ -135,22 +267,39 @@ def config_from_mapping(data: Any) -> RunConfig:
     if not isinstance(data, dict):
         raise ConfigError(f"expected a mapping of sections, got {type(data).__name__}")
     data = dict(data)
-    preset = data.pop("preset", "default")
-    if not isinstance(preset, str) or preset not in PRESETS:
-        raise ConfigError(f"preset = {preset!r}: expected one of {', '.join(PRESETS)}")
-    base = to_mapping(PRESETS[preset]())
+    version = data.pop("version", 1)
+    if isinstance(version, bool) or version not in range(1, CONFIG_VERSION + 1):
+        raise ConfigError(f"version = {version!r}: expected 1 to {CONFIG_VERSION}")
+    if version < CONFIG_VERSION:
+        data = _migrate(data)
+    data = _strip_auto(data)
+    name = data.pop("preset", "default")
+    if not isinstance(name, str) or name not in PRESETS:
+        raise ConfigError(f"preset = {name!r}: expected one of {', '.join(PRESETS)}")
+    preset = PRESETS[name]
+    base = to_mapping(preset.build())
+    base.pop("preset")
     for key, section in data.items():
         if isinstance(section, dict) and isinstance(base.get(key), dict):
             base[key] = _merge(base[key], section)
         else:
             base[key] = section
-    if isinstance(data.get("nozzle"), dict):
-        # the reference's defaults follow the configured nozzle, not the default one
-        nozzle = from_mapping(NozzleConfig, base["nozzle"], path="nozzle")
-        derived = to_mapping(_REFERENCE_FOR[preset](nozzle))
-        given = data.get("reference")
-        base["reference"] = _merge(derived, given) if isinstance(given, dict) else given or derived
-    return from_mapping(RunConfig, base)
+    # derived settings follow what they derive from (the nozzle, the path speed) unless set
+    given = data.get("reference", {})
+    speed = given.get("speed") if isinstance(given, dict) else None
+    if isinstance(given, dict) and (given or "nozzle" in data) and _is_number(speed, positive=True):
+        nozzle = from_mapping(NozzleConfig, base.get("nozzle"), path="nozzle")
+        derived = to_mapping(preset.reference(nozzle, speed=float(speed)))  # type: ignore[arg-type]
+        base["reference"] = _merge(derived, given)
+    elif isinstance(given, dict) and "nozzle" in data:
+        nozzle = from_mapping(NozzleConfig, base.get("nozzle"), path="nozzle")
+        base["reference"] = _merge(to_mapping(preset.reference(nozzle)), given)
+    return from_mapping(RunConfig, {**base, "preset": name})
+
+
+def _is_number(value: Any, *, positive: bool = False) -> bool:
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    return ok and (value > 0 or not positive)
 
 
 def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
@@ -163,6 +312,76 @@ def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def config_to_yaml(config: RunConfig) -> str:
-    """The configuration as YAML text that :func:`load_config` reads back."""
-    return yaml.safe_dump(to_mapping(config), sort_keys=False, default_flow_style=None)
+# ------------------------------------------------------------------------------- printing
+
+
+@functools.cache
+def field_docs(cls: type) -> dict[str, str]:
+    """The one-line meaning and unit of each field of the settings dataclass ``cls``, from the
+    comment beside it in the source (or the ``#:`` comment above it): the source is the one
+    place they are written."""
+    try:
+        source = textwrap.dedent(inspect.getsource(cls))
+    except (OSError, TypeError):
+        return {}
+    lines = source.splitlines()
+    docs: dict[str, str] = {}
+    for node in ast.parse(source).body[0].body:  # type: ignore[attr-defined]
+        if not (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)):
+            continue
+        line = lines[node.end_lineno - 1] if node.end_lineno else ""
+        comment = line.split("  # ", 1)[1].strip() if "  # " in line else ""
+        above: list[str] = []
+        i = node.lineno - 2
+        while i >= 0 and lines[i].strip().startswith("#:"):
+            above.insert(0, lines[i].strip()[2:].strip())
+            i -= 1
+        docs[node.target.id] = comment or " ".join(above)
+    return docs
+
+
+def _yaml_value(value: Any) -> str:
+    return (
+        yaml.safe_dump(value, default_flow_style=True, width=10_000)
+        .strip()
+        .removesuffix("\n...")
+        .removesuffix("...")
+        .strip()
+    )
+
+
+def _emit(obj: Any, indent: int, auto: tuple[str, ...], out: list[str]) -> None:
+    docs = field_docs(type(obj))  # type: ignore[arg-type]
+    pad = "  " * indent
+    for f in dataclasses.fields(obj):
+        if not f.init:
+            continue
+        value = getattr(obj, f.name)
+        doc = docs.get(f.name, "")
+        comment = f"  # {doc}" if doc else ""
+        if dataclasses.is_dataclass(value):
+            out.append(f"{pad}{f.name}:{comment}")
+            _emit(value, indent + 1, (), out)
+        elif f.name in auto:
+            out.append(f"{pad}{f.name}: {AUTO}{comment} (now {_yaml_value(to_mapping(value))})")
+        else:
+            out.append(f"{pad}{f.name}: {_yaml_value(to_mapping(value))}{comment}")
+
+
+def config_to_yaml(config: RunConfig, *, derived_as_auto: bool = False) -> str:
+    """The configuration as YAML text that :func:`load_config` reads back, each field with its
+    meaning and unit as a comment. With ``derived_as_auto`` the derived settings (:data:`DERIVED`)
+    are written ``auto`` (their value now in the comment), so a file made from it keeps deriving
+    them."""
+    out = [
+        f"version: {CONFIG_VERSION}  # layout of this file",
+        f"preset: {config.preset}  # starting point: {', '.join(PRESETS)}",
+    ]
+    for f in dataclasses.fields(config):
+        if f.name == "preset":
+            continue
+        section = getattr(config, f.name)
+        doc = (inspect.getdoc(type(section)) or "").splitlines()[0]
+        out.append(f"{f.name}:  # {doc}")
+        _emit(section, 1, DERIVED.get(f.name, ()) if derived_as_auto else (), out)
+    return "\n".join(out) + "\n"

@@ -40,8 +40,9 @@ def check_row(row: Row, config: RunConfig) -> list[str]:
         thin = float((seg.upper - seg.lower).min())
         if thin < 2.0 * ref.height_offset:
             warnings.append(
-                f"{where}segments[{i}]: the band is {thin:.3f} m thin somewhere, less than twice "
-                f"the height offset ({ref.height_offset} m): sprayed in one pass at mid-band there"
+                f"{where}segments[{i}]: the foliage is only {thin:.3f} m high somewhere, too "
+                f"little for strokes that turn {ref.height_offset:g} m inside both edges "
+                "(reference.height_offset): one pass along the middle sprays it there"
             )
         if seg.length < ref.spray_width:
             warnings.append(

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import contextlib
+import json
+import logging
 import os
 import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
+
+log = logging.getLogger(__name__)
 
 
 def _umask() -> int:
@@ -17,26 +21,40 @@ def _umask() -> int:
     return mask
 
 
-#: a directory holding one of these was written by vinespray and may be replaced
-OUTPUT_MARKERS = ("metrics.json", "comparison.json", "figure5.png")
+#: the list of files vinespray wrote into an output folder (the only ones it ever replaces or
+#: removes there)
+MANIFEST = ".vinespray-files.json"
+#: an output folder of an older vinespray (no manifest) holds one of these
+OUTPUT_MARKERS = ("metrics.json", "comparison.json", "figure5.png", "mission.json")
 
 
 def check_replaceable(path: str | os.PathLike[str]) -> None:
-    """Raise ``VinesprayError`` unless ``path`` is absent, empty, or a vinespray output directory
-    (so ``--out`` never deletes a user's own files)."""
+    """Raise ``VinesprayError`` unless ``path`` is absent, empty, or a vinespray output folder
+    (checked before a long run, so that ``--out`` fails at once)."""
     from vinespray.errors import VinesprayError
 
     target = Path(path)
     if not target.exists():
         return
     if not target.is_dir():
-        raise VinesprayError(f"{target}: exists and is not a directory")
+        raise VinesprayError(f"{target}: exists and is not a directory; choose another --out")
     entries = list(target.iterdir())
-    if entries and not any((target / m).exists() for m in OUTPUT_MARKERS):
+    markers = (MANIFEST, *OUTPUT_MARKERS)
+    if entries and not any((target / m).exists() for m in markers):
         raise VinesprayError(
-            f"{target}: exists, is not empty and is not a vinespray output directory; "
+            f"{target}: exists, is not empty and is not a vinespray output folder; "
             "choose another --out (or empty it)"
         )
+
+
+def _written_before(target: Path) -> set[str]:
+    """The files a previous vinespray run wrote into ``target`` (from its manifest; an older
+    output folder without one: the files next to its marker that vinespray writes)."""
+    try:
+        names = json.loads((target / MANIFEST).read_text(encoding="utf-8"))["files"]
+        return {str(n) for n in names if "/" not in str(n) and str(n) not in ("", ".", "..")}
+    except (OSError, ValueError, KeyError, TypeError):
+        return set()
 
 
 @contextlib.contextmanager
@@ -63,10 +81,13 @@ def atomic_write(path: str | os.PathLike[str], *, mode: str = "w") -> Iterator[I
 
 @contextlib.contextmanager
 def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a fresh temporary directory beside ``path``; on success it replaces ``path``.
+    """Yield a fresh temporary folder beside ``path``; on success its files go into ``path``.
 
-    An existing ``path`` is only removed once the new content is complete. On an exception the
-    temporary directory is removed and ``path`` is untouched.
+    Nothing is half-written: each file is moved into place whole, and only once everything is
+    written. Files of ``path`` that vinespray did not write (the manifest :data:`MANIFEST` lists
+    those it did) are kept, and logged; files of a previous run that this one did not write
+    again are removed. On an exception the temporary folder is removed and ``path`` is
+    untouched.
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -74,15 +95,36 @@ def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
     os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp
-        if target.exists():
-            old = Path(
-                tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent)
+        new = sorted(p.name for p in tmp.iterdir())
+        if not target.exists():
+            with open(tmp / MANIFEST, "w", encoding="utf-8") as fh:
+                json.dump({"files": new}, fh, indent=1)
+            os.replace(tmp, target)
+            return
+        old = _written_before(target)
+        for name in new:  # (a folder, e.g. passes/, replaces the previous one whole)
+            dest = target / name
+            if dest.is_dir() and not dest.is_symlink():
+                shutil.rmtree(dest)
+            os.replace(tmp / name, dest)
+        for name in sorted(old - set(new) - {MANIFEST}):
+            stale = target / name
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    stale.unlink()
+        with atomic_write(target / MANIFEST) as fh:
+            json.dump({"files": new}, fh, indent=1)
+        kept = sorted(p.name for p in target.iterdir() if p.name not in {*new, MANIFEST})
+        if kept:
+            log.warning(
+                "%s: kept %d file(s) vinespray did not write: %s",
+                target,
+                len(kept),
+                ", ".join(kept),
             )
-            os.replace(target, old / "previous")
-            os.replace(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, target)
+        shutil.rmtree(tmp, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -8,6 +8,7 @@ Dataclasses validate their own ranges in ``__post_init__`` by raising :class:`Co
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import types
 import typing
@@ -44,6 +45,12 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
         if value not in args:
             raise _fail(path, value, f"expected one of {', '.join(map(repr, args))}")
         return value
+    if isinstance(tp, type) and issubclass(tp, enum.Enum):
+        try:
+            return tp(value)
+        except ValueError:
+            choices = ", ".join(repr(m.value) for m in tp)
+            raise _fail(path, value, f"expected one of {choices}") from None
     if dataclasses.is_dataclass(tp) and isinstance(tp, type):
         return from_mapping(tp, value, path=path)
     if tp is bool:
@@ -118,6 +125,8 @@ def to_mapping(obj: Any) -> Any:
         return {f.name: to_mapping(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.init}
     if isinstance(obj, tuple | list):
         return [to_mapping(v) for v in obj]
+    if isinstance(obj, enum.Enum):
+        return obj.value
     if isinstance(obj, float) and math.isinf(obj):
         return obj
     return obj

@@ -1,19 +1,18 @@
 """Safety checks on feedback and commands, and the safe-stop ramp.
 
-The controller calls :meth:`FeedbackMonitor.check` on every feedback before using it and
-:class:`CommandGuard` on every command before sending it. Each returns a reason (a one-line
-string) when something is wrong, so the status always says why the controller stopped.
+The controller calls :meth:`FeedbackMonitor.check` on every feedback before using it; it
+returns a :class:`~vinespray.controller.types.Problem` (the fault's kind and a one-line reason)
+when something is wrong, so the status always says why the controller stopped.
 """
 
 from __future__ import annotations
 
 import math
-import operator
 from dataclasses import dataclass
 
 import numpy as np
 
-from vinespray.controller.types import Feedback, FloatArray
+from vinespray.controller.types import Fault, Feedback, FloatArray, Problem
 from vinespray.schema import require
 
 
@@ -78,93 +77,76 @@ class FeedbackMonitor:
         self.config = config
         self._q_lo = np.asarray(q_min, dtype=float) - config.joint_limit_tolerance
         self._q_hi = np.asarray(q_max, dtype=float) + config.joint_limit_tolerance
-        self._q_lo_list = self._q_lo.tolist()
-        self._q_hi_list = self._q_hi.tolist()
         self._v_base_max = float(v_base_max)
         self.last_fresh: Feedback | None = None
-        self._same_ticks = [0] * self._q_lo.size  # per joint: identical readings while commanded
-        self._counting = False  # some entry of _same_ticks may be non-zero
-        self._last_q_of: Feedback | None = None  # the feedback _last_q_list was read from
-        self._last_q_list: list[float] = []  # its q, as a list
+        #: per joint: identical readings in a row while commanded to move
+        self._same_ticks = np.zeros(self._q_lo.size, dtype=int)
         self._frozen: tuple[int, float] | None = None  # (joint, reading) of a detected freeze
 
     def is_new(self, fb: Feedback | None) -> bool:
         """True if ``fb`` is newer than the last fresh feedback (late or repeated ones are not)."""
         return fb is not None and (self.last_fresh is None or fb.t > self.last_fresh.t)
 
-    def check(self, fb: Feedback | None, now: float, qdot_commanded: FloatArray) -> str:
-        """Return ``""`` if ``fb`` is good to use at time ``now`` [s], else the reason."""
+    def check(self, fb: Feedback | None, now: float, qdot_commanded: FloatArray) -> Problem | None:
+        """None if ``fb`` is good to use at time ``now`` [s], else the problem with it."""
+        timeout = self.config.feedback_timeout
         if fb is None or not self.is_new(fb):
             last = self.last_fresh
             if last is None:
-                return "no feedback received yet"
-            age = now - last.t
-            if age > self.config.feedback_timeout:
-                timeout = self.config.feedback_timeout
-                return f"stale feedback: none fresh for more than {timeout} s"
-            return ""  # keep using the last fresh feedback until the time-out
+                return Problem(Fault.NO_FEEDBACK, "no feedback received yet")
+            if now - last.t > timeout:
+                return Problem(
+                    Fault.STALE_FEEDBACK, f"stale feedback: none fresh for more than {timeout} s"
+                )
+            return None  # keep using the last fresh feedback until the time-out
         q = fb.q
         if q.shape != self._q_lo.shape:
-            return f"feedback has {q.size} joint positions, expected {self._q_lo.size}"
-        # the sum is not finite if any value is NaN or infinite
-        q_list = q.tolist()
-        if not math.isfinite(fb.t + fb.p_base + fb.v_base + sum(q_list)):
-            return "feedback contains NaN or infinite values"
+            return Problem(
+                Fault.BAD_FEEDBACK,
+                f"feedback has {q.size} joint positions, expected {self._q_lo.size}",
+            )
+        if not (np.isfinite(q).all() and math.isfinite(fb.t + fb.p_base + fb.v_base)):
+            return Problem(Fault.BAD_FEEDBACK, "feedback contains NaN or infinite values")
         age = now - fb.t
-        if age > self.config.feedback_timeout:
-            timeout = self.config.feedback_timeout
-            return f"stale feedback: a measurement older than {timeout} s"
+        if age > timeout:
+            return Problem(
+                Fault.STALE_FEEDBACK, f"stale feedback: a measurement older than {timeout} s"
+            )
         if age < -FUTURE_TOLERANCE:
-            return "feedback stamped in the future (clock mismatch?)"
-        if not (
-            all(map(operator.le, self._q_lo_list, q_list))
-            and all(map(operator.le, q_list, self._q_hi_list))
-        ):
-            for j, (v, lo, hi) in enumerate(
-                zip(q_list, self._q_lo_list, self._q_hi_list, strict=True)
-            ):
-                if v < lo or v > hi:
-                    return f"joint {j + 1} at {v:.4f} rad is outside its limits"
-        frozen = self._frozen_joint(q_list, qdot_commanded)
-        if frozen:
-            return frozen
+            return Problem(Fault.BAD_FEEDBACK, "feedback stamped in the future (clock mismatch?)")
+        outside = np.flatnonzero((q < self._q_lo) | (q > self._q_hi))
+        if outside.size:
+            j = int(outside[0])
+            return Problem(
+                Fault.JOINT_LIMIT, f"joint {j + 1} at {q[j]:.4f} rad is outside its limits"
+            )
+        frozen = self._frozen_joint(q, qdot_commanded)
+        if frozen is not None:
+            return Problem(Fault.FROZEN_ENCODER, f"joint {frozen + 1} encoder frozen")
         self.last_fresh = fb
-        self._last_q_of, self._last_q_list = fb, q_list
-        return ""
+        return None
 
-    def _frozen_joint(self, q_list: list[float], qdot_commanded: FloatArray) -> str:
-        """A reason if a joint's encoder reads the same while it is commanded to move; a detected
-        freeze holds until that joint's reading changes."""
+    def _frozen_joint(self, q: FloatArray, qdot_commanded: FloatArray) -> int | None:
+        """The joint whose encoder reads the same while it is commanded to move (for
+        ``frozen_encoder_ticks`` readings in a row), else None; a detected freeze holds until
+        that joint's reading changes."""
         if self._frozen is not None:
             j, value = self._frozen
-            if q_list[j] == value:
-                return f"joint {j + 1} encoder frozen"
+            if q[j] == value:
+                return j
             self._frozen = None
         last = self.last_fresh
         if last is None:
-            return ""
-        previous = self._last_q_list if self._last_q_of is last else last.q.tolist()
-        same = self._same_ticks
-        if not any(map(operator.eq, q_list, previous)):  # every joint's reading changed
-            if self._counting:
-                same[:] = [0] * len(same)
-                self._counting = False
-            return ""
-        self._counting = True
-        threshold = self.config.frozen_encoder_qdot
-        ticks = self.config.frozen_encoder_ticks
-        for j, (v, prev, qd) in enumerate(
-            zip(q_list, previous, qdot_commanded.tolist(), strict=True)
-        ):
-            if v == prev and abs(qd) > threshold:
-                same[j] += 1
-                if same[j] >= ticks:
-                    same[j] = 0
-                    self._frozen = (j, v)
-                    return f"joint {j + 1} encoder frozen"
-            else:
-                same[j] = 0
-        return ""
+            return None
+        stuck = (q == last.q) & (np.abs(qdot_commanded) > self.config.frozen_encoder_qdot)
+        self._same_ticks = np.where(stuck, self._same_ticks + 1, 0)
+        frozen = np.flatnonzero(self._same_ticks >= self.config.frozen_encoder_ticks)
+        if frozen.size == 0:
+            return None
+        j = int(frozen[0])
+        self._same_ticks[j] = 0
+        self._frozen = (j, float(q[j]))
+        return j
 
     def odometry_jumped(self, fb: Feedback, previous: Feedback | None) -> bool:
         """True if the base moved further between two feedbacks than it physically can."""

@@ -1,7 +1,7 @@
 """A run's log as a ROS 1 bag and as MCAP (ROS 2 message encoding, CDR), with standard messages.
 
-:func:`write_bags` turns the columns of a :class:`~vinespray.sim.loop.SimRun` (see
-:data:`vinespray.sim.loop.LAYOUT`) into the messages the ROS nodes exchange, on the same topics
+:func:`write_bags` turns the columns of a :class:`~vinespray.runlog.RunLog` (see
+:data:`vinespray.runlog.COLUMNS`) into the messages the ROS nodes exchange, on the same topics
 (:mod:`vinespray.ros.names`, made absolute), stamped with the run's time:
 
 =========================================== ================================ ====================
@@ -40,13 +40,13 @@ import numpy as np
 from vinespray.controller.types import FloatArray, Status
 from vinespray.errors import VinesprayError
 from vinespray.ros import names
-from vinespray.sim.loop import SimRun
+from vinespray.runlog import RunLog
 
 log = logging.getLogger(__name__)
 
 STATUS_PERIOD = 0.1  # [s] diagnostics are logged at least this often (and on every change)
 REFERENCE_SAMPLE = 0.05  # [s] reference time between the reference path's points
-_STATUSES = list(Status)
+
 _LEVELS = {"running": 0, "finished": 0, "degraded": 1, "stopping": 2, "stopped": 2}
 _DTYPES = {
     "bool": np.bool_,
@@ -158,7 +158,7 @@ TYPES: dict[str, str] = {
 """Every topic of a bag and its message type."""
 
 
-def _static_messages(run: SimRun, m: _Messages, t0: float) -> Iterator[tuple[str, Any]]:
+def _static_messages(run: RunLog, m: _Messages, t0: float) -> Iterator[tuple[str, Any]]:
     """The reference path and the foliage band outlines, once."""
     y = run.config.robot.canopy_y
     frame = names.ODOM_FRAME
@@ -209,10 +209,10 @@ def _status_message(m: _Messages, header: Any, status: str, reason: str, tau: fl
     return m.make("diagnostic_msgs/msg/DiagnosticArray", header=header, status=[entry])
 
 
-def _reasons(run: SimRun, start_time: float) -> Callable[[float], str]:
+def _reasons(run: RunLog, start_time: float) -> Callable[[float], str]:
     """The status reason in force at time t (from the run's events)."""
-    times = [e[0] + start_time for e in run.events]
-    texts = [e[2] for e in run.events]
+    times = [e.t + start_time for e in run.events]
+    texts = [e.reason for e in run.events]
 
     def at(t: float) -> str:
         i = int(np.searchsorted(times, t, side="right")) - 1
@@ -222,11 +222,12 @@ def _reasons(run: SimRun, start_time: float) -> Callable[[float], str]:
 
 
 def run_messages(
-    run: SimRun, m: _Messages, *, start_time: float = 0.0
+    run: RunLog, m: _Messages, *, start_time: float = 0.0
 ) -> Iterator[tuple[str, float, Any]]:
     """Every message of the run's log as ``(topic, t [s], message)``, in time order, stamped
     ``start_time`` [s] + the run's time."""
     c = run.columns
+    q_all, p_base_all, v_base_all = run.best("q"), run.best("p_base"), run.best("v_base")
     t_all: FloatArray = c["t"] + start_time
     if t_all.size == 0:
         return
@@ -246,7 +247,7 @@ def run_messages(
     topics = {key: _topic(getattr(names, key)) for key in _TOPIC_KEYS}
     for k, t in enumerate(t_all.tolist()):
         header, header_odom = m.header(t), m.header(t, frame)
-        q = c["q"][k]
+        q = q_all[k]
         if np.isfinite(q).all():
             yield (
                 topics["JOINT_STATES"],
@@ -260,7 +261,7 @@ def run_messages(
                     effort=empty,
                 ),
             )
-        p_base, v_base = float(c["p_base"][k]), float(c["v_base"][k])
+        p_base, v_base = float(p_base_all[k]), float(v_base_all[k])
         if math.isfinite(p_base):
             pose = m.make("geometry_msgs/msg/PoseWithCovariance", pose=m.pose(p_base, 0.0, 0.0))
             twist = m.make(
@@ -303,7 +304,7 @@ def run_messages(
                         point=m.point(px, py, pz),
                     ),
                 )
-        status = _STATUSES[int(c["status"][k])].value
+        status = Status.from_code(c["status"][k]).value
         now = (status, reason_at(t))
         if now != last_status or t >= next_status:
             last_status, next_status = now, t + STATUS_PERIOD
@@ -314,7 +315,7 @@ def _ns(t: float) -> int:
     return max(round(t * 1e9), 0)
 
 
-def write_ros1_bag(run: SimRun, path: str | Path, *, start_time: float = 0.0) -> Path:
+def write_ros1_bag(run: RunLog, path: str | Path, *, start_time: float = 0.0) -> Path:
     """Write the run as a ROS 1 bag at ``path`` (atomically), stamped ``start_time`` [s] + the
     run's time; returns the path."""
     rb = _rosbags()
@@ -332,7 +333,7 @@ def write_ros1_bag(run: SimRun, path: str | Path, *, start_time: float = 0.0) ->
     return target
 
 
-def write_mcap(run: SimRun, path: str | Path, *, start_time: float = 0.0) -> Path:
+def write_mcap(run: RunLog, path: str | Path, *, start_time: float = 0.0) -> Path:
     """Write the run as one MCAP file at ``path`` (ROS 2 Humble message definitions, CDR),
     atomically, stamped ``start_time`` [s] + the run's time; returns the path."""
     rb = _rosbags()
@@ -371,7 +372,7 @@ class _temporary:
         shutil.rmtree(self._dir, ignore_errors=True)
 
 
-def write_bags(run: SimRun, out_dir: str | Path, *, start_time: float = 0.0) -> list[Path]:
+def write_bags(run: RunLog, out_dir: str | Path, *, start_time: float = 0.0) -> list[Path]:
     """Write ``out_dir/run.bag`` (ROS 1) and ``out_dir/run.mcap`` (ROS 2, CDR), stamped
     ``start_time`` [s] + the run's time (e.g. the ROS time its ``t = 0`` was); return both."""
     out = Path(out_dir)

@@ -4,6 +4,7 @@ spray dose. Only this module (and figure5) imports matplotlib; it uses the Agg b
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -11,7 +12,7 @@ import numpy as np
 
 from vinespray.controller.types import FloatArray
 from vinespray.report.metrics import tracking_mask
-from vinespray.sim.loop import SimRun
+from vinespray.runlog import RunLog
 
 REF_COLOR = "tab:orange"
 UPPER_COLOR = "tab:blue"
@@ -34,7 +35,7 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
-def _band_lines(ax: Any, run: SimRun) -> None:
+def _band_lines(ax: Any, run: RunLog) -> None:
     for i, seg in enumerate(run.row.segments):
         ax.plot(
             seg.x, seg.upper, color=UPPER_COLOR, lw=1.5, label="upper boundary" if i == 0 else None
@@ -60,7 +61,7 @@ def _panels(x_min: float, x_max: float, *, width: float = 8.0) -> list[tuple[flo
     return [(float(a), float(b)) for a, b in itertools.pairwise(edges)]
 
 
-def plot_tracking(run: SimRun, path: Path, *, against: str) -> Path:
+def plot_tracking(run: RunLog, path: Path, *, against: str) -> Path:
     """Spray path in the row plane against the reference (Fig. 10) or against p_S* (Fig. 11).
 
     Long rows are drawn in stacked panels of at most 8 m each."""
@@ -101,7 +102,7 @@ def plot_tracking(run: SimRun, path: Path, *, against: str) -> Path:
     return _save(fig, path)
 
 
-def plot_x_components(run: SimRun, path: Path) -> Path:
+def plot_x_components(run: RunLog, path: Path) -> Path:
     """x components of the spray frame and the base speed over time (cf. paper Fig. 12)."""
     plt = _plt()
     c = run.columns
@@ -120,7 +121,7 @@ def plot_x_components(run: SimRun, path: Path) -> Path:
     ax1b.legend(loc="lower right", fontsize=8)
     ax1.grid(alpha=0.3)
     ax1.set_title("x components of the spray frame and base speed (cf. paper Fig. 12)")
-    ax2.plot(t, c["v_base"], color="tab:green", lw=1.0, label="base speed")
+    ax2.plot(t, run.best("v_base"), color="tab:green", lw=1.0, label="base speed")
     ax2.plot(t, c["v_base_cmd"], color="tab:gray", lw=0.6, ls="--", label="commanded")
     gap = np.isnan(run.row.band(p[:, 0])[0])
     ax2.fill_between(
@@ -140,15 +141,15 @@ def plot_x_components(run: SimRun, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_orientation(run: SimRun, path: Path) -> Path:
+def plot_orientation(run: RunLog, path: Path) -> Path:
     """Roll, pitch and yaw of the spray frame over time (cf. paper Fig. 17)."""
     plt = _plt()
     c = run.columns
-    pitch, yaw = spray_angles(c["d_spray"])
+    pitch, yaw = spray_angles(run.best("d_spray"))
     fig, ax = plt.subplots(figsize=(12, 3.5))
     ax.plot(c["t"], np.degrees(pitch), label=r"pitch $\theta_T$")
     ax.plot(c["t"], np.degrees(yaw), label=r"yaw $\psi_T$")
-    ax.plot(c["t"], np.degrees(c["roll"]), label=r"roll $\phi_T$")
+    ax.plot(c["t"], np.degrees(c["roll_meas"]), label=r"roll $\phi_T$")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("[deg]")
     ax.set_title("Spray frame orientation (cf. paper Fig. 17)")
@@ -157,7 +158,7 @@ def plot_orientation(run: SimRun, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_solve_times(run: SimRun, path: Path) -> Path:
+def plot_solve_times(run: RunLog, path: Path) -> Path:
     """MPC and task-space solve times: over time and as histograms."""
     plt = _plt()
     c = run.columns
@@ -184,7 +185,7 @@ def plot_solve_times(run: SimRun, path: Path) -> Path:
     return _save(fig, path)
 
 
-def plot_dose(dep: Any, run: SimRun, path: Path, *, nominal: float) -> Path:
+def plot_dose(dep: Any, run: RunLog, path: Path, *, nominal: float) -> Path:
     """Dose map over the canopy plane with the foliage band, and the dose histogram over the
     foliage. ``dep`` is a :class:`vinespray.spray.Deposit`; ``nominal`` [L/m^2]."""
     plt = _plt()
@@ -218,16 +219,27 @@ def plot_dose(dep: Any, run: SimRun, path: Path, *, nominal: float) -> Path:
 
 
 def write_run_figures(
-    run: SimRun, out: Path, *, dep: Any = None, nominal: float = 0.0
+    run: RunLog,
+    out: Path,
+    *,
+    dep: Any = None,
+    nominal: float = 0.0,
+    progress: Callable[[float], None] | None = None,
 ) -> list[Path]:
-    """Every figure of a run into ``out``; returns the paths."""
-    paths = [
-        plot_tracking(run, out / "tracking_reference.png", against="reference"),
-        plot_tracking(run, out / "tracking_optimal.png", against="optimal"),
-        plot_x_components(run, out / "x_components.png"),
-        plot_orientation(run, out / "orientation.png"),
-        plot_solve_times(run, out / "solve_times.png"),
+    """Every figure of a run into ``out``; returns the paths. ``progress(fraction)`` is called
+    after each figure."""
+    jobs: list[Callable[[], Path]] = [
+        lambda: plot_tracking(run, out / "tracking_reference.png", against="reference"),
+        lambda: plot_tracking(run, out / "tracking_optimal.png", against="optimal"),
+        lambda: plot_x_components(run, out / "x_components.png"),
+        lambda: plot_orientation(run, out / "orientation.png"),
+        lambda: plot_solve_times(run, out / "solve_times.png"),
     ]
     if dep is not None:
-        paths.append(plot_dose(dep, run, out / "dose.png", nominal=nominal))
+        jobs.append(lambda: plot_dose(dep, run, out / "dose.png", nominal=nominal))
+    paths = []
+    for i, job in enumerate(jobs):
+        paths.append(job())
+        if progress is not None:
+            progress((i + 1) / len(jobs))
     return paths

@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vinespray.controller.types import FloatArray, Status
-from vinespray.robot.model import Q_MAX, Q_MIN, QDOT_MAX
-from vinespray.sim.loop import STATUS_CODES, SimRun
+from vinespray.controller.types import Fault, FloatArray, Status
+from vinespray.robot.model import template_limits
+from vinespray.runlog import RunLog
 
-_RUNNING = (STATUS_CODES[Status.RUNNING], STATUS_CODES[Status.DEGRADED])
+_RUNNING = (Status.RUNNING.code, Status.DEGRADED.code)
 BoolArray = NDArray[np.bool_]
 TALLEST_SHARE = 0.2  # the tallest 20 % of the foliage length
 
@@ -68,7 +68,7 @@ def _errors_mm(err: FloatArray) -> dict[str, dict[str, float]]:
     }
 
 
-def tracking_mask(run: SimRun) -> BoolArray:
+def tracking_mask(run: RunLog) -> BoolArray:
     """(K,) bool: the samples on which tracking is evaluated (running, within the reference)."""
     c = run.columns
     status = c["status"]
@@ -77,7 +77,7 @@ def tracking_mask(run: SimRun) -> BoolArray:
     return np.isin(status, _RUNNING) & (tau > 0.0) & (tau <= run.reference.duration) & planned
 
 
-def tracking_errors(run: SimRun) -> tuple[FloatArray, FloatArray, BoolArray]:
+def tracking_errors(run: RunLog) -> tuple[FloatArray, FloatArray, BoolArray]:
     """Errors (K, 3) [m] of the measured spray frame against p_S* and against the reference,
     and the evaluation mask (K,)."""
     c = run.columns
@@ -91,7 +91,7 @@ def tracking_errors(run: SimRun) -> tuple[FloatArray, FloatArray, BoolArray]:
     return e_opt, e_ref, mask
 
 
-def tall_foliage_threshold(run: SimRun, *, share: float = TALLEST_SHARE) -> float:
+def tall_foliage_threshold(run: RunLog, *, share: float = TALLEST_SHARE) -> float:
     """[m] upper-boundary height above which foliage counts as the tallest ``share`` of the
     row's length."""
     xs = np.concatenate(
@@ -101,12 +101,11 @@ def tall_foliage_threshold(run: SimRun, *, share: float = TALLEST_SHARE) -> floa
     return float(np.quantile(upper, 1.0 - share))
 
 
-def base_speed(run: SimRun) -> dict[str, float]:
+def base_speed(run: RunLog) -> dict[str, float]:
     """Base speed statistics [m/s] (see the module docstring)."""
-    c = run.columns
     mask = tracking_mask(run)
-    v = c["v_base"]
-    x = c["p_spray"][:, 0]
+    v = run.best("v_base")
+    x = run.best("p_spray")[:, 0]
     lower, upper = run.row.band(x)
     over = np.isfinite(lower)
     in_gap = ~over & (x > run.row.start) & (x < run.row.end)
@@ -126,20 +125,23 @@ def base_speed(run: SimRun) -> dict[str, float]:
     }
 
 
-def limit_violations(run: SimRun) -> dict[str, int]:
+def limit_violations(run: RunLog) -> dict[str, int]:
     """Samples where a command or the true joint state broke a limit or was not finite
     (tolerance 1e-9); the base command is checked against its velocity and acceleration."""
     c = run.columns
-    q = c["q"]
+    q = run.best("q")
     qdot = c["qdot_cmd"]
+    limits = template_limits()
     v_cmd = c["v_base_cmd"]
     mpc = run.config.mpc
     v_max = min(-mpc.x_min[3], mpc.x_max[3])
     a_max = min(-mpc.u_min[0], mpc.u_max[0])
     tol = 1e-9
     with np.errstate(invalid="ignore"):
-        bad_q = ~np.isfinite(q) | (q < Q_MIN - tol) | (q > Q_MAX + tol)
-        bad_qdot = ~np.isfinite(qdot) | (np.abs(qdot) > QDOT_MAX + tol)
+        # a measured log has no joint positions before the first feedback: unknown, not bad
+        unknown = ~np.isfinite(q).all(axis=1, keepdims=True) & (not run.has_truth)
+        bad_q = (~np.isfinite(q) | (q < limits.q_min - tol) | (q > limits.q_max + tol)) & ~unknown
+        bad_qdot = ~np.isfinite(qdot) | (np.abs(qdot) > limits.qdot_max + tol)
         dv = np.abs(np.diff(v_cmd, prepend=0.0))
         dt = np.diff(c["t"], prepend=c["t"][0] - run.config.controller.control_dt)
         bad_v = ~np.isfinite(v_cmd) | (np.abs(v_cmd) > v_max + tol) | (dv > a_max * dt + tol)
@@ -150,14 +152,14 @@ def limit_violations(run: SimRun) -> dict[str, int]:
     }
 
 
-def safety_summary(run: SimRun) -> dict[str, float]:
+def safety_summary(run: RunLog) -> dict[str, float]:
     """How often the controller began a safe stop or fell back on a previous MPC plan (counted
     as changes into that state), and the largest softened state bound."""
     stops = fallbacks = 0
     was_stopping = was_fallback = False
-    for _, status, reason in run.events:
-        stopping = status == Status.STOPPING.value
-        fallback = status == Status.DEGRADED.value and reason.startswith("MPC")
+    for event in run.events:
+        stopping = event.status is Status.STOPPING
+        fallback = event.status is Status.DEGRADED and event.fault is Fault.MPC_FALLBACK
         stops += stopping and not was_stopping
         fallbacks += fallback and not was_fallback
         was_stopping, was_fallback = stopping, fallback
@@ -170,7 +172,7 @@ def safety_summary(run: SimRun) -> dict[str, float]:
     }
 
 
-def run_metrics(run: SimRun, *, spray: dict[str, float] | None = None) -> dict[str, Any]:
+def run_metrics(run: RunLog, *, spray: dict[str, float] | None = None) -> dict[str, Any]:
     """The ``metrics.json`` content of a run."""
     c = run.columns
     e_opt, e_ref, mask = tracking_errors(run)

@@ -1,34 +1,35 @@
-"""Everything a run writes into its output directory, written atomically as a whole:
+"""Everything a run writes into its output folder, each file whole:
 
-``metrics.json``, ``trajectory.csv``, the figures (PNG) and ``report.md`` that puts them together.
+the run log (``log.json``, ``trajectory.csv``, ``config.yaml``, ``row.yaml``), ``metrics.json``,
+the figures (PNG) and ``report.md`` that puts them together. The same for a simulated run and
+for a log the ROS controller node wrote on a robot (``vinespray report``).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from vinespray.config import config_to_yaml
 from vinespray.io_util import atomic_directory
 from vinespray.report.figures import write_run_figures
 from vinespray.report.metrics import run_metrics
-from vinespray.report.trajectory import write_trajectory_csv
-from vinespray.sim.loop import SimRun
+from vinespray.runlog import RunLog, write_log
 from vinespray.spray import Deposit, deposit, spray_metrics
 
 log = logging.getLogger(__name__)
 
 
-def spray_deposit(run: SimRun) -> tuple[Deposit, dict[str, float]]:
+def spray_deposit(run: RunLog) -> tuple[Deposit, dict[str, float]]:
     """Deposit of the run from the simulated spray-frame pose and the pump, and its metrics."""
     c = run.columns
     cfg = run.config
     dep = deposit(
         c["t"],
-        c["p_spray"],
-        c["d_spray"],
+        run.best("p_spray"),
+        run.best("d_spray"),
         c["pump"] > 0.5,
         row=run.row,
         canopy_y=cfg.robot.canopy_y,
@@ -42,7 +43,7 @@ def spray_deposit(run: SimRun) -> tuple[Deposit, dict[str, float]]:
     return dep, metrics
 
 
-def evaluate(run: SimRun) -> tuple[dict[str, Any], Deposit]:
+def evaluate(run: RunLog) -> tuple[dict[str, Any], Deposit]:
     """The run's metrics (including spray) and its deposit."""
     dep, spray = spray_deposit(run)
     return run_metrics(run, spray=spray), dep
@@ -144,22 +145,30 @@ def _markdown(
     parts += [f"![{f.stem}]({f.name})\n" for f in figures]
     parts += [
         "Data: `metrics.json`, `trajectory.csv` (columns in docs/trajectory.md), "
-        "`config.yaml` (the settings of this run).",
+        "`config.yaml` (the settings of this run), `row.yaml`, `log.json` (status changes); "
+        "`vinespray report` redoes this report from them.",
         "",
     ]
     return "\n".join(parts)
 
 
 def write_run_report(
-    run: SimRun,
+    run: RunLog,
     out_dir: str | Path,
     *,
-    paper_run: SimRun | None = None,
+    paper_run: RunLog | None = None,
     title: str = "vinespray run",
     bags: bool = False,
+    progress: Callable[[float], None] | None = None,
 ) -> dict[str, Any]:
-    """Evaluate ``run`` and write its directory (replacing ``out_dir`` only once complete);
-    ``bags`` adds the run as a ROS 1 bag and MCAP (:func:`vinespray.report.bag.write_bags`)."""
+    """Evaluate ``run`` and write its folder: the run log itself
+    (:func:`vinespray.runlog.write_log`, so ``vinespray report`` can redo this), the metrics,
+    the figures and ``report.md``; ``bags`` adds the run as a ROS 1 bag and MCAP
+    (:func:`vinespray.report.bag.write_bags`). ``progress(fraction)`` follows the writing. Files
+    in ``out_dir`` that vinespray did not write are kept
+    (:func:`vinespray.io_util.atomic_directory`).
+    """
+    say = progress or (lambda _fraction: None)
     metrics, dep = evaluate(run)
     paper = run_metrics(paper_run) if paper_run is not None else None
     if paper is not None:
@@ -168,11 +177,14 @@ def write_run_report(
             "duration_s": paper["duration_s"],
         }
     with atomic_directory(out_dir) as tmp:
+        say(0.1)
+        write_log(run, tmp)
+        say(0.3)
         nominal = metrics["spray"]["nominal_dose_l_per_m2"]
-        figures = write_run_figures(run, tmp, dep=dep, nominal=nominal)
-        write_trajectory_csv(run.columns, tmp / "trajectory.csv")
+        figures = write_run_figures(
+            run, tmp, dep=dep, nominal=nominal, progress=lambda f: say(0.3 + 0.6 * f)
+        )
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n", encoding="utf-8")
-        (tmp / "config.yaml").write_text(config_to_yaml(run.config), encoding="utf-8")
         (tmp / "report.md").write_text(
             _markdown(metrics, figures, paper=paper, title=title), encoding="utf-8"
         )
@@ -180,5 +192,6 @@ def write_run_report(
             from vinespray.report.bag import write_bags
 
             write_bags(run, tmp)
+        say(1.0)
     log.info("wrote %s", out_dir)
     return metrics

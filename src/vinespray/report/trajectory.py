@@ -24,7 +24,7 @@ def column_names(columns: dict[str, FloatArray]) -> list[str]:
         width = 1 if values.ndim == 1 else values.shape[1]
         if width == 1:
             names.append(name)
-        elif name in ("q", "qdot_cmd"):
+        elif name.startswith("q"):  # joints: q_meas_1 .. q_meas_7, qdot_cmd_1 ..
             names += [f"{name}_{i + 1}" for i in range(width)]
         else:
             names += [f"{name}_{s}" for s in _SUFFIXES[width]]

@@ -24,10 +24,13 @@ from vinespray.robot.model import (
     SPRAY_SITE,
     TAU_MAX,
     VEHICLE_BODY,
+    RobotLimits,
     build_spec,
     kinematic_model,
     load_model,
     model_xml,
+    read_limits,
+    template_limits,
 )
 
 __all__ = [
@@ -50,9 +53,12 @@ __all__ = [
     "VEHICLE_BODY",
     "Gen3Sprayer",
     "RobotConfig",
+    "RobotLimits",
     "SprayerConfig",
     "build_spec",
     "kinematic_model",
     "load_model",
     "model_xml",
+    "read_limits",
+    "template_limits",
 ]

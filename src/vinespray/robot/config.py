@@ -13,12 +13,6 @@ from dataclasses import dataclass, field
 
 from vinespray.schema import require
 
-#: [m] top of the vehicle hull in the vehicle frame (the arm is mounted on or above it).
-HULL_TOP_Z = 0.40
-#: [m] half length (x) and half width (y) of the hull: the mount must lie on it.
-HULL_HALF_X = 0.55
-HULL_HALF_Y = 0.24
-
 
 def _finite(values: tuple[float, ...]) -> bool:
     return all(math.isfinite(v) for v in values)
@@ -71,18 +65,29 @@ class RobotConfig:
     sprayer: SprayerConfig = field(default_factory=SprayerConfig)
     mount_offset: tuple[float, float, float] = (0.0, 0.0, 0.45)  # [m] arm base, vehicle frame
     canopy_y: float = 0.858  # [m] world y of the canopy plane (spray frame at q_d)
+    spray_speed_max: float = 0.5  # [m/s] cap on the spray frame's speed (the Gen3's rated 0.5)
 
     def __post_init__(self) -> None:
+        from vinespray.robot.model import template_limits  # (the hull is in the MJCF)
+
+        hull = template_limits()
+        (half_x, half_y), top = hull.hull_half, hull.hull_top_z
         mx, my, mz = self.mount_offset
         require(
             _finite(self.mount_offset)
-            and abs(mx) <= HULL_HALF_X
-            and abs(my) <= HULL_HALF_Y
-            and HULL_TOP_Z <= mz <= 1.5,
+            and abs(mx) <= half_x
+            and abs(my) <= half_y
+            and top <= mz <= 1.5,
             "mount_offset",
             self.mount_offset,
-            f"expected |x| <= {HULL_HALF_X}, |y| <= {HULL_HALF_Y} and "
-            f"{HULL_TOP_Z} <= z <= 1.5 m (on the vehicle hull)",
+            f"expected |x| <= {half_x:g}, |y| <= {half_y:g} and {top:g} <= z <= 1.5 m "
+            "(on the vehicle hull)",
+        )
+        require(
+            math.isfinite(self.spray_speed_max) and 0.0 < self.spray_speed_max <= 1.0,
+            "spray_speed_max",
+            self.spray_speed_max,
+            "expected 0 to 1 m/s",
         )
         require(
             math.isfinite(self.canopy_y) and 0.3 <= self.canopy_y - my <= 2.0,

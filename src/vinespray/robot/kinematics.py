@@ -35,15 +35,11 @@ from numpy.typing import ArrayLike, NDArray
 from vinespray.robot.config import RobotConfig
 from vinespray.robot.model import (
     FLANGE_SITE,
-    Q_MAX,
-    Q_MIN,
-    Q_PREFERRED,
-    QDOT_MAX,
     SPRAY_SITE,
-    TAU_MAX,
     kinematic_model,
     load_model,
     model_xml,
+    template_limits,
 )
 
 FloatArray = NDArray[np.float64]
@@ -68,8 +64,6 @@ class Gen3Sprayer:
     the next call overwrites.
     """
 
-    n_joints = 7
-
     def __init__(self, config: RobotConfig | None = None) -> None:
         self.config = config or RobotConfig()
         self._model = kinematic_model(self.config)
@@ -87,11 +81,13 @@ class Gen3Sprayer:
         mount = np.array(self.config.mount_offset, dtype=float)
         mount.setflags(write=False)
         self.mount_offset: FloatArray = mount
-        self.q_min: FloatArray = Q_MIN
-        self.q_max: FloatArray = Q_MAX
-        self.qdot_max: FloatArray = QDOT_MAX
-        self.tau_max: FloatArray = TAU_MAX
-        self.q_preferred: FloatArray = Q_PREFERRED
+        self.limits = template_limits()
+        self.q_min: FloatArray = self.limits.q_min
+        self.q_max: FloatArray = self.limits.q_max
+        self.qdot_max: FloatArray = self.limits.qdot_max
+        self.tau_max: FloatArray = self.limits.tau_max
+        self.q_preferred: FloatArray = self.limits.q_preferred
+        self.n_joints = int(self._model.njnt)
 
     # ----------------------------------------------------------------------------- model
     def physics_model(self) -> mujoco.MjModel:

@@ -8,14 +8,16 @@ patched XML. Joint, actuator, site and body names are exposed as constants for s
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vinespray.robot.config import HULL_TOP_Z, RobotConfig
+from vinespray.robot.config import RobotConfig
 
 FloatArray = NDArray[np.float64]
 
@@ -40,24 +42,71 @@ KEY_SPRAY = "spray"
 KEY_ZERO = "zero"
 
 
-def _readonly(values: list[float]) -> FloatArray:
+def _readonly(values: object) -> FloatArray:
     out = np.array(values, dtype=float)
     out.setflags(write=False)
     return out
 
 
-_TURN = 2.0 * math.pi
+@dataclass(frozen=True)
+class RobotLimits:
+    """The robot's limits and dimensions, read from the MJCF (its one source of truth).
+
+    Arrays are read-only, one entry per arm joint (:data:`JOINT_NAMES` order).
+    """
+
+    q_min: FloatArray  # [rad] joint ranges (``range`` of each arm joint)
+    q_max: FloatArray
+    qdot_max: FloatArray  # [rad/s] joint speed limits (``ctrlrange`` of each velocity servo)
+    tau_max: FloatArray  # [N m] joint torque limits (``forcerange`` of each velocity servo)
+    q_preferred: FloatArray  # [rad] the preferred spraying pose (keyframe :data:`KEY_SPRAY`)
+    v_base_max: float  # [m/s] the vehicle's speed limit (``ctrlrange`` of its servo)
+    hull_half: tuple[float, float]  # [m] half length (x) and half width (y) of the hull
+    hull_top_z: float  # [m] top of the hull in the vehicle frame
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.q_min.size)
+
+
+def read_limits(model: mujoco.MjModel) -> RobotLimits:
+    """The :class:`RobotLimits` of a full model (:func:`load_model`)."""
+    joints = [model.joint(name) for name in JOINT_NAMES]
+    servos = [model.actuator(name) for name in ACTUATOR_NAMES]
+    qpos_adr = [int(j.qposadr[0]) for j in joints]
+    key = model.key(KEY_SPRAY)
+    hull = model.geom("hull")
+    base = model.actuator(BASE_ACTUATOR)
+    return RobotLimits(
+        q_min=_readonly([j.range[0] for j in joints]),
+        q_max=_readonly([j.range[1] for j in joints]),
+        qdot_max=_readonly([s.ctrlrange[1] for s in servos]),
+        tau_max=_readonly([s.forcerange[1] for s in servos]),
+        q_preferred=_readonly(key.qpos[qpos_adr]),
+        v_base_max=float(min(-base.ctrlrange[0], base.ctrlrange[1])),
+        hull_half=(float(hull.size[0]), float(hull.size[1])),
+        hull_top_z=float(hull.pos[2] + hull.size[2]),
+    )
+
+
+@functools.cache
+def template_limits() -> RobotLimits:
+    """The limits of the shipped MJCF (the settings patch the sprayer and mount, never these)."""
+    return read_limits(mujoco.MjModel.from_xml_path(str(MODEL_PATH)))
+
+
+_LIMITS = template_limits()
 #: [rad] joint ranges. Joints 1, 3, 5, 7 are continuous on the real arm; the model (and the
 #: controller) give them one full turn each way so that nothing winds up without bound.
-Q_MIN = _readonly([-_TURN, -2.24, -_TURN, -2.57, -_TURN, -2.09, -_TURN])
-Q_MAX = _readonly([_TURN, 2.24, _TURN, 2.57, _TURN, 2.09, _TURN])
+Q_MIN = _LIMITS.q_min
+Q_MAX = _LIMITS.q_max
 #: [rad/s] joint speed limits.
-QDOT_MAX = _readonly([1.3963, 1.3963, 1.3963, 1.3963, 1.2218, 1.2218, 1.2218])
+QDOT_MAX = _LIMITS.qdot_max
 #: [N m] joint torque limits.
-TAU_MAX = _readonly([39.0, 39.0, 39.0, 39.0, 9.0, 9.0, 9.0])
+TAU_MAX = _LIMITS.tau_max
 #: [rad] the preferred spraying pose q_d: spray frame about (0, 0.858, 0.638) m from the arm base,
 #: spraying towards +y (18 deg upwards) with level roll.
-Q_PREFERRED = _readonly([-math.pi / 2, -1.2288, math.pi, -2.28, 0.0, -0.7211, math.pi / 2])
+Q_PREFERRED = _LIMITS.q_preferred
 
 
 def _quat_about_x(angle: float) -> list[float]:
@@ -70,7 +119,7 @@ def build_spec(config: RobotConfig | None = None) -> mujoco.MjSpec:
     spec = mujoco.MjSpec.from_file(str(MODEL_PATH))
     mx, my, mz = config.mount_offset
     spec.body(ARM_BASE_BODY).pos = [mx, my, mz]
-    spec.geom("mount").fromto = [mx, my, HULL_TOP_Z, mx, my, mz]
+    spec.geom("mount").fromto = [mx, my, template_limits().hull_top_z, mx, my, mz]
     sprayer = config.sprayer
     spec.geom("stick").fromto = [0.0, 0.0, 0.0, *sprayer.stick_offset]
     nozzle = spec.body("nozzle")

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import logging
 import math
-import re
 import threading
 import time
 from typing import Any
@@ -36,8 +35,10 @@ from std_msgs.msg import Bool, Float64MultiArray, Header
 from std_srvs.srv import Trigger, TriggerResponse
 from visualization_msgs.msg import MarkerArray
 
-from vinespray.config import PRESETS, RunConfig, load_config
-from vinespray.controller import Command, Feedback
+from vinespray.assembly import build_run
+from vinespray.config import run_config
+from vinespray.controller import Command, Feedback, Status
+from vinespray.controller.types import Fault
 from vinespray.errors import VinesprayError
 from vinespray.ros import names
 from vinespray.ros.conversions import (
@@ -47,20 +48,13 @@ from vinespray.ros.conversions import (
     path_msg,
 )
 from vinespray.ros.feedback import FeedbackAssembler
-from vinespray.ros.runlog import RunLog
+from vinespray.ros.runlog import RosRunLog
 from vinespray.ros.settings import ControllerNodeSettings, from_params
 from vinespray.row.io import load_row
-from vinespray.sim.loop import build
 
 log = logging.getLogger(__name__)
 
-_NUMBER = re.compile(r"[-+]?\d[\d.]*")
 REFERENCE_SAMPLE = 0.05  # [s] reference time between the reference path's points
-
-
-def load_run_config(path: str, preset: str) -> RunConfig:
-    """The run configuration of a node: the YAML file ``path``, or the preset's defaults."""
-    return load_config(path) if path else PRESETS[preset]()
 
 
 class ControllerNode:
@@ -69,25 +63,26 @@ class ControllerNode:
     def __init__(self, settings: ControllerNodeSettings) -> None:
         self.settings = settings
         self.row = load_row(settings.row)
-        self.config = load_run_config(settings.config, settings.preset)
-        self.arm, self.ctl, _ = build(self.config, self.row)
+        self.config = run_config(settings.config, preset=settings.preset)
         # an MPC solve longer than a control period is late on the clock the controller runs on:
         # the wall clock on a robot, the ROS clock on simulated time (which does not move while
         # a lockstep simulator waits for the controller, and does at real_time_factor 1)
         self.sim_time = bool(rospy.get_param("/use_sim_time", False))
-        self.ctl.deadline_clock = rospy.get_time if self.sim_time else time.perf_counter
+        clock = rospy.get_time if self.sim_time else time.perf_counter
+        self.parts = build_run(self.config, self.row, deadline_clock=clock)
+        self.arm, self.ctl = self.parts.arm, self.parts.controller
         self.dt = self.config.controller.control_dt
         self.timeout = self.config.controller.safety.feedback_timeout
         self.canopy_y = self.config.robot.canopy_y
         self.feedback = FeedbackAssembler(settings.joints, odom_offset=settings.odom_offset)
-        self.runlog = RunLog(self.config, self.row, self.ctl, self.arm)
+        self.runlog = RosRunLog(self.parts)
         self._lock = threading.RLock()
         self._last_now: float | None = None  # [s] controller time of the last step
         self._real_now = math.nan  # [s] ROS time of the last timer step
         self._real_wall = math.nan  # [s] wall time of the last timer step
         self._extrapolating = False
         self._last_fb: Feedback | None = None
-        self._status_key: tuple[Any, str] | None = None  # status and reason without numbers
+        self._status_key: tuple[Status, Fault | None] | None = None  # status and fault kind
         self._next_status = -math.inf
         self._next_viz = -math.inf
         self._future = ""  # why the last feedback was not used (stamped ahead of the clock)
@@ -202,7 +197,7 @@ class ControllerNode:
         self.pub_step.publish(Header(stamp=self._stamp(now)))
         if fb is not None:
             self._last_fb = fb
-        changed = self.runlog.record(
+        event = self.runlog.record(
             now,
             fb,
             cmd,
@@ -211,8 +206,8 @@ class ControllerNode:
             step_ms=1e3 * (t1 - t0),
             latency_ms=1e3 * (t1 - arrival) if fb_new else math.nan,
         )
-        key = (cmd.status, _NUMBER.sub("#", cmd.reason))  # "0.110 s old" -> "# s old"
-        changed = changed and key != self._status_key
+        key = (cmd.status, cmd.fault)  # (not the reason: "0.110 s old" changes every step)
+        changed = event is not None and key != self._status_key
         if changed:
             self._status_key = key
             level = rospy.loginfo if cmd.status.value in ("running", "finished") else rospy.logwarn
@@ -270,8 +265,8 @@ class ControllerNode:
         plan = self.ctl.plan_states  # (N+1, 6) planned MPC states, or None
         if plan is None:
             return
-        x = [s[0] + s[1] - self.settings.odom_offset for s in plan]
-        z = [s[2] for s in plan]
+        x = plan[:, 0] + plan[:, 1] - self.settings.odom_offset
+        z = plan[:, 2]
         self.pub_plan.publish(
             path_msg(self._stamp(now), self.settings.frame_id, x, z, y=self.canopy_y)
         )
@@ -284,11 +279,11 @@ class ControllerNode:
                 return
             self._written = True
             try:
-                metrics = self.runlog.write(self.settings.log_dir, bags=self.settings.bag)
+                run = self.runlog.write(self.settings.log_dir, bags=self.settings.bag)
             except (VinesprayError, OSError) as exc:
                 rospy.logerr(f"could not write the run log to {self.settings.log_dir}: {exc}")
                 return
-        timing = metrics["ros"]
+        timing = run.extra["ros"]
         rospy.loginfo(
             f"run log in {self.settings.log_dir}: {timing['steps']} steps, latency "
             f"{timing['latency_ms']['median']:.2f} ms median, "

@@ -1,33 +1,26 @@
-"""The controller node's own record of a run, in the simulator's layout (plain Python, no ROS).
+"""The controller node's record of a run: a :class:`vinespray.runlog.RunLog` without truth.
 
-Over ROS the controller knows only what it measures, so the trajectory's "true" columns
-(``q``, ``p_base``, ``v_base``, ``p_spray``, ``d_spray``) hold the measured values the step used;
-everything else is as in :data:`vinespray.sim.loop.LAYOUT`. The result is a
-:class:`~vinespray.sim.loop.SimRun`, so :func:`vinespray.report.metrics.run_metrics` and
-:func:`vinespray.report.bag.write_bags` work on it unchanged. Timing of the ROS loop is kept in
-separate columns (``TIMING``).
+Over ROS the controller knows only what it measures, so the log has the measured columns and no
+``_true`` ones; ``vinespray report LOG_DIR`` turns it into the same report as a simulated run.
+The ROS loop's own timing is kept beside it (``timing.csv``, and ``ros`` in ``log.json``).
+Plain Python, no ROS imports.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import math
-import time
 from pathlib import Path
 from typing import Any
 
-from vinespray.config import RunConfig
-from vinespray.controller import Command, Feedback, SprayController
+import numpy as np
+
+from vinespray.assembly import RunParts
+from vinespray.controller import Command, Feedback
 from vinespray.controller.types import FloatArray
-from vinespray.io_util import atomic_write
-from vinespray.reference import LawnmowerReference
-from vinespray.report.metrics import run_metrics, summary_stats
+from vinespray.report.metrics import summary_stats
 from vinespray.report.trajectory import write_trajectory_csv
-from vinespray.robot import Gen3Sprayer
-from vinespray.row.model import Row
-from vinespray.sim.loop import STEP_LAYOUT, SimRun, fill_after_run, step_row
-from vinespray.sim.recorder import Recorder
+from vinespray.runlog import Event, RunLog, StepRecorder, write_log
 
 log = logging.getLogger(__name__)
 
@@ -42,23 +35,21 @@ TIMING: dict[str, int] = {
 }
 
 
-class RunLog:
+class RosRunLog:
     """Records one row per control step of a controller driven over ROS."""
 
-    def __init__(
-        self, config: RunConfig, row: Row, controller: SprayController, arm: Gen3Sprayer
-    ) -> None:
-        self.config = config
-        self.row = row
-        self.ctl = controller
-        self.arm = arm
-        self.reference: LawnmowerReference = controller.reference  # type: ignore[assignment]
-        capacity = int(1.3 * (self.reference.duration + 10.0) * config.controller.control_rate)
-        self._rec = Recorder(STEP_LAYOUT, capacity=capacity)
-        self._timing = Recorder(TIMING, capacity=capacity)
-        self.events: list[tuple[float, str, str]] = []
-        self._last_status: tuple[str, str] | None = None
-        self._wall0 = time.perf_counter()
+    def __init__(self, parts: RunParts) -> None:
+        self.parts = parts
+        self.reference = parts.reference
+        self._recorder = StepRecorder(
+            parts.config,
+            parts.row,
+            parts.controller,
+            reference=parts.reference,
+            truth=False,
+            source="ros",
+        )
+        self._timing: list[list[float]] = []
         #: [s] whole second of the first step's ROS time; the log's times are relative to it
         #: (0 on sim time; on wall time it keeps the CSV's 9 digits for the fraction)
         self.t0: float | None = None
@@ -66,7 +57,7 @@ class RunLog:
     @property
     def n(self) -> int:
         """Number of recorded steps."""
-        return self._rec.n
+        return self._recorder.n
 
     def record(
         self,
@@ -78,19 +69,12 @@ class RunLog:
         extrapolated: bool,
         step_ms: float,
         latency_ms: float,
-    ) -> bool:
-        """Add the step at controller time ``now`` [s]; True if the status or reason changed."""
+    ) -> Event | None:
+        """Add the step at controller time ``now`` [s]; the :class:`Event` if the status or its
+        reason changed."""
         if self.t0 is None:
             self.t0 = float(math.floor(now))
         now -= self.t0
-        # the robot's state as the controller received it (p_spray etc. filled in by run())
-        if fb is not None:
-            q, p_base, v_base = fb.q.tolist(), fb.p_base, fb.v_base
-        else:
-            q, p_base, v_base = [math.nan] * 7, math.nan, math.nan
-        self._rec.append(
-            step_row(now, self.ctl, cmd, q=q, p_base=p_base, v_base=v_base, p_base_meas=p_base)
-        )
         self._timing.append(
             [
                 now,
@@ -101,33 +85,25 @@ class RunLog:
                 latency_ms,
             ]
         )
-        status = (cmd.status.value, cmd.reason)
-        if status != self._last_status:
-            self._last_status = status
-            self.events.append((now, *status))
-            return True
-        return False
+        if fb is not None:  # the log's times are relative to t0, its feedback's stamp too
+            fb = fb._replace(t=fb.t - self.t0)
+        return self._recorder.record(now, fb, cmd)
 
-    def run(self) -> SimRun:
+    def run(self) -> RunLog:
         """The recorded run (``wall_time_s`` from construction until now)."""
-        return SimRun(
-            config=self.config,
-            row=self.row,
-            reference=self.reference,
-            columns=self._columns(),
-            wall_time_s=time.perf_counter() - self._wall0,
-            events=list(self.events),
-            finished=self.ctl.done,
+        return self._recorder.log(
+            arm=self.parts.arm,
+            finished=self.parts.controller.done,
+            extra={"ros": {"t0_s": self.t0 or 0.0, **self.timing()}},
         )
 
-    def _columns(self) -> dict[str, FloatArray]:
-        columns = self._rec.columns()
-        fill_after_run(columns, arm=self.arm, reference=self.reference)
-        return columns
+    def _timing_columns(self) -> dict[str, FloatArray]:
+        table = np.array(self._timing, dtype=float).reshape(len(self._timing), len(TIMING))
+        return {name: table[:, i] for i, name in enumerate(TIMING)}
 
     def timing(self) -> dict[str, Any]:
         """Statistics of the ROS loop: step and latency [ms], steps on extrapolated time."""
-        c = self._timing.columns()
+        c = self._timing_columns()
         new = c["fb_new"] > 0
         return {
             "steps": int(c["t"].size),
@@ -137,25 +113,16 @@ class RunLog:
             "latency_ms": summary_stats(c["latency_ms"][new]),
         }
 
-    def write(self, out_dir: str | Path, *, bags: bool = False) -> dict[str, Any]:
-        """Write ``trajectory.csv``, ``timing.csv``, ``events.json`` and ``metrics.json`` (with the
-        loop timing under ``"ros"``) into ``out_dir``, and ``run.bag``/``run.mcap`` if ``bags``;
-        return the metrics."""
+    def write(self, out_dir: str | Path, *, bags: bool = False) -> RunLog:
+        """Write the run log (:func:`vinespray.runlog.write_log`) and ``timing.csv`` into
+        ``out_dir``, and ``run.bag``/``run.mcap`` if ``bags``; return the log."""
         out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
         run = self.run()
-        metrics = run_metrics(run)
-        metrics["ros"] = {"t0_s": self.t0 or 0.0, **self.timing()}
-        write_trajectory_csv(run.columns, out / "trajectory.csv")
-        write_trajectory_csv(self._timing.columns(), out / "timing.csv")
-        with atomic_write(out / "events.json") as fh:
-            json.dump([list(e) for e in run.events], fh, indent=1)
+        write_log(run, out)
+        write_trajectory_csv(self._timing_columns(), out / "timing.csv")
         if bags:
             from vinespray.report.bag import write_bags
 
-            paths = write_bags(run, out, start_time=self.t0 or 0.0)
-            metrics["bags"] = [str(p) for p in paths]
-        with atomic_write(out / "metrics.json") as fh:
-            json.dump(metrics, fh, indent=2)
+            write_bags(run, out, start_time=self.t0 or 0.0)
         log.info("wrote the run log to %s", out)
-        return metrics
+        return run

@@ -33,6 +33,12 @@ def _require_rate(name: str, value: float, *, allow_zero: bool) -> None:
     require(ok, name, value, "must be >= 0 (0 = off)" if allow_zero else "must be > 0")
 
 
+def _require_preset(preset: str) -> None:
+    from vinespray.config import PRESETS
+
+    require(preset in PRESETS, "preset", preset, f"expected one of {', '.join(PRESETS)}")
+
+
 def _require_joints(joints: tuple[str, ...]) -> None:
     require(len(joints) == len(JOINT_NAMES), "joints", joints, f"expected {len(JOINT_NAMES)} names")
     require(len(set(joints)) == len(joints), "joints", joints, "names must be distinct")
@@ -44,7 +50,7 @@ class ControllerNodeSettings:
 
     row: str = ""  # row file (.yaml or .csv), required
     config: str = ""  # run configuration (YAML); empty: the preset's defaults
-    preset: Literal["default", "paper"] = "default"  # settings to start from without ~config
+    preset: str = "default"  # settings to start from without ~config (vinespray.config.PRESETS)
     joints: tuple[str, ...] = JOINT_NAMES  # arm joints, in the velocity command's order
     odom_offset: float = 0.0  # [m] row x of the odometry frame's origin (row x = odom x + this)
     frame_id: str = ODOM_FRAME  # frame of the published paths and markers
@@ -57,6 +63,7 @@ class ControllerNodeSettings:
 
     def __post_init__(self) -> None:
         require(bool(self.row), "row", self.row, "a row file is required (~row)")
+        _require_preset(self.preset)
         _require_joints(self.joints)
         require(math.isfinite(self.odom_offset), "odom_offset", self.odom_offset, "must be finite")
         _require_rate("status_rate", self.status_rate, allow_zero=False)
@@ -71,7 +78,7 @@ class SimNodeSettings:
 
     row: str = ""  # row file (required): the robot starts before it, as in `vinespray run`
     config: str = ""  # run configuration (YAML); empty: the preset's defaults
-    preset: Literal["default", "paper"] = "default"
+    preset: str = "default"  # (vinespray.config.PRESETS)
     plant: Literal["", "kinematic", "physics"] = ""  # empty: the configuration's sim.plant
     rate: float = 0.0  # [Hz] step and publish rate; 0: the configuration's control rate
     real_time_factor: float = 1.0  # sim seconds per wall second; 0: as fast as possible
@@ -89,6 +96,7 @@ class SimNodeSettings:
 
     def __post_init__(self) -> None:
         require(bool(self.row), "row", self.row, "a row file is required (~row)")
+        _require_preset(self.preset)
         _require_joints(self.joints)
         _require_rate("rate", self.rate, allow_zero=True)
         _require_rate("real_time_factor", self.real_time_factor, allow_zero=True)

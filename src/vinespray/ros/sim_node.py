@@ -26,10 +26,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, Header
 
+from vinespray.assembly import start_state
+from vinespray.config import run_config
 from vinespray.controller.types import FloatArray
 from vinespray.io_util import atomic_write
+from vinespray.robot import Gen3Sprayer
 from vinespray.ros import names
-from vinespray.ros.controller_node import load_run_config
 from vinespray.ros.conversions import (
     base_velocity,
     joint_state_msg,
@@ -39,7 +41,7 @@ from vinespray.ros.conversions import (
 )
 from vinespray.ros.settings import SimNodeSettings, from_params
 from vinespray.row.io import load_row
-from vinespray.sim.loop import build
+from vinespray.sim.plants import build_plant
 from vinespray.sim.recorder import Recorder
 
 #: Columns of the robot's log, one row per step.
@@ -65,10 +67,11 @@ class SimNode:
     def __init__(self, settings: SimNodeSettings) -> None:
         self.settings = settings
         row = load_row(settings.row)
-        config = load_run_config(settings.config, settings.preset)
+        config = run_config(settings.config, preset=settings.preset)
         if settings.plant:
             config = config.replace(sim=dataclasses.replace(config.sim, plant=settings.plant))
-        _, _, self.plant = build(config, row)
+        arm = Gen3Sprayer(config.robot)
+        self.plant = build_plant(config.sim, arm, start_state(config, row, arm))
         rate = settings.rate or config.controller.control_rate
         self.dt_ns = round(1e9 / rate)
         self.dt = self.dt_ns * 1e-9

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from vinespray.errors import RowError
+from vinespray.errors import RowError, VinesprayError
 from vinespray.io_util import atomic_write
 from vinespray.row.model import (
     Row,
@@ -124,14 +124,27 @@ for _cls in (_RowLoader, _RowDumper):
     _cls.add_implicit_resolver("tag:yaml.org,2002:float", _YAML12_FLOAT, list("-+0123456789"))
 
 
-def _yaml_error(path: str, exc: Exception) -> RowError:
+def _yaml_error(
+    path: str, exc: Exception, error: type[VinesprayError] = RowError
+) -> VinesprayError:
     mark = getattr(exc, "problem_mark", None)
     problem = getattr(exc, "problem", None)
     where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
     what = problem if problem else type(exc).__name__
     if not problem and str(exc):
         what = str(exc)
-    return RowError(f"{path}: {where}invalid YAML: {' '.join(str(what).split())}")
+    return error(f"{path}: {where}invalid YAML: {' '.join(str(what).split())}")
+
+
+def strict_yaml(text: str, *, source: str, error: type[VinesprayError] = RowError) -> Any:
+    """Parse YAML text strictly (duplicate keys refused, YAML 1.2 floats); a syntax error is
+    raised as ``error`` naming ``source``, the line and the column."""
+    try:
+        return yaml.load(text, Loader=_RowLoader)  # a SafeLoader subclass
+    except RecursionError:
+        raise error(f"{source}: invalid YAML: nested too deeply") from None
+    except Exception as exc:  # PyYAML raises YAMLError but also ValueError etc. on bad input
+        raise _yaml_error(source, exc, error) from None
 
 
 def _number(value: Any, where: str) -> float:
@@ -403,12 +416,7 @@ def _kind(path: str | os.PathLike[str]) -> str:
 
 def parse_row_yaml(text: str, *, source: str) -> Row:
     """Build a row from YAML text; ``source`` names it in error messages."""
-    try:
-        data = yaml.load(text, Loader=_RowLoader)  # a SafeLoader subclass
-    except RecursionError:
-        raise RowError(f"{source}: invalid YAML: nested too deeply") from None
-    except Exception as exc:  # PyYAML raises YAMLError but also ValueError etc. on bad input
-        raise _yaml_error(source, exc) from None
+    data = strict_yaml(text, source=source)
     if data is None:
         raise RowError(f"{source}: empty row file (expected a mapping with 'segments')")
     return parse_row(data, source=source)

@@ -2,13 +2,23 @@
 
 from __future__ import annotations
 
+import enum
 import math
 from dataclasses import dataclass, field
 from typing import Literal
 
 from vinespray.schema import require
 
-FaultKind = Literal["dropout", "frozen_encoder", "odometry_jump", "push", "nan_burst", "stop"]
+
+class FaultKind(enum.StrEnum):
+    """The faults a simulated run can inject (:class:`FaultConfig`)."""
+
+    DROPOUT = "dropout"
+    FROZEN_ENCODER = "frozen_encoder"
+    ODOMETRY_JUMP = "odometry_jump"
+    PUSH = "push"
+    NAN_BURST = "nan_burst"
+    STOP = "stop"
 
 
 @dataclass(frozen=True)
@@ -22,12 +32,15 @@ class FaultConfig:
     cleared (resume) after ``duration`` (0 = never).
     """
 
-    kind: FaultKind = "dropout"
+    kind: FaultKind = FaultKind.DROPOUT
     start: float = 1.0  # [s]
     duration: float = 0.5  # [s]
     magnitude: float = 0.0  # [m] for odometry_jump, [N] for push
 
     def __post_init__(self) -> None:
+        kinds = ", ".join(k.value for k in FaultKind)
+        require(self.kind in set(FaultKind), "kind", self.kind, f"expected one of {kinds}")
+        object.__setattr__(self, "kind", FaultKind(self.kind))
         require(math.isfinite(self.start) and self.start >= 0, "start", self.start, "must be >= 0")
         require(
             math.isfinite(self.duration) and self.duration >= 0,

@@ -8,13 +8,17 @@ Gen3's low-level velocity control does).
 
 from __future__ import annotations
 
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import mujoco
 import numpy as np
 
 from vinespray.controller.types import FloatArray
 from vinespray.robot import Gen3Sprayer
+
+if TYPE_CHECKING:
+    from vinespray.assembly import StartState
+    from vinespray.sim.config import SimConfig
 from vinespray.robot.model import (
     ACTUATOR_NAMES,
     BASE_ACTUATOR,
@@ -32,13 +36,14 @@ class Plant(Protocol):
     t: float  # [s] simulation time
 
     def apply(self, v_base: float, qdot: FloatArray) -> None:
-        """Command the base velocity [m/s] and the (7,) joint velocities [rad/s]."""
+        """Command the base velocity [m/s] and the (n_joints,) joint velocities [rad/s]."""
 
     def advance(self, dt: float) -> None:
         """Move the simulation on by ``dt`` [s]."""
 
     def state(self) -> tuple[FloatArray, FloatArray, float, float]:
-        """True ``(q (7,) [rad], qdot (7,) [rad/s], p_base [m], v_base [m/s])`` (copies)."""
+        """True ``(q (n_joints,) [rad], qdot (n_joints,) [rad/s], p_base [m], v_base [m/s])``
+        (copies)."""
 
     def push(self, force: float) -> None:
         """Apply a force [N] along the row on the vehicle until the next call (0 = none)."""
@@ -55,8 +60,7 @@ class KinematicPlant:
     def __init__(self, *, q0: FloatArray, p_base0: float, base_accel_max: float) -> None:
         self.t = 0.0
         self._q = np.array(q0, dtype=float)
-        self._qdot = np.zeros(7)
-        self._dq = np.zeros(7)  # [rad] joint steps of one advance (a buffer)
+        self._qdot = np.zeros_like(self._q)
         self._p = float(p_base0)
         self._v = 0.0
         self._v_cmd = 0.0
@@ -75,7 +79,7 @@ class KinematicPlant:
         v1 = _ramp(v0, self._v_cmd, self._a_max * dt)
         self._p += 0.5 * (v0 + v1) * dt
         self._v = v1
-        self._q += np.multiply(self._qdot, dt, out=self._dq)
+        self._q = self._q + self._qdot * dt
         self.t += dt
 
     def state(self) -> tuple[FloatArray, FloatArray, float, float]:
@@ -150,3 +154,17 @@ class MujocoPlant:
             float(d.qpos[self._base_qpos]),
             float(d.qvel[self._base_dof]),
         )
+
+
+def build_plant(sim: SimConfig, arm: Gen3Sprayer, start: StartState) -> Plant:
+    """The plant ``sim.plant`` of the robot ``arm`` at rest in ``start``
+    (:func:`vinespray.assembly.start_state`)."""
+    if sim.plant == "physics":
+        return MujocoPlant(
+            arm,
+            q0=start.q,
+            p_base0=start.p_base,
+            base_accel_max=sim.base_accel_max,
+            physics_dt=sim.physics_dt,
+        )
+    return KinematicPlant(q0=start.q, p_base0=start.p_base, base_accel_max=sim.base_accel_max)

@@ -1,0 +1,198 @@
+"""The comparison of :mod:`vinespray.experiments.compare` as files: Markdown, JSON, figures."""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vinespray.experiments.compare import (
+    LABELS,
+    MAIN,
+    Comparison,
+    SweepPoint,
+    least_waste_at,
+)
+from vinespray.io_util import atomic_directory
+
+log = logging.getLogger(__name__)
+
+
+def _pct(value: float) -> str:
+    return f"{100.0 * value:.1f} %"
+
+
+def comparison_markdown(comp: Comparison) -> str:
+    """The comparison table (and what it shows) as Markdown."""
+    r = comp.results
+    lines = [
+        f"# vinespray beside today's sprayers: {comp.row.name or 'row'}",
+        "",
+        f"Row: {comp.row.length:.2f} m, {comp.row.foliage_area:.2f} m² of foliage; plant: "
+        f"{comp.plant}; nominal dose {1e3 * comp.nominal_dose_l_per_m2:.0f} mL/m² "
+        f"({comp.config.nozzle.spray_angle_deg:g}° {comp.config.nozzle.profile} nozzle, "
+        f"{comp.config.nozzle.flow_l_per_min:g} L/min, stroke and nozzle spacing "
+        f"{100 * comp.config.reference.spray_width:.1f} cm).",
+        "",
+        "| method | row time [s] | liquid [L] | coverage | waste | overdose | dose CV | notes |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for res in r.values():
+        m = res.metrics
+        lines.append(
+            f"| {res.label} | {res.row_time_s:.1f} | {m['liquid_l']:.3f} | "
+            f"{_pct(m['coverage'])} | {_pct(m['waste'])} | {_pct(m['overdose'])} | "
+            f"{m['uniformity_cv']:.3f} | {res.notes} |"
+        )
+    vs, arm = r["vinespray"], r["constant_speed_arm"]
+    booms = [r["boom"], r["sensing_boom"]]
+    fastest = min(booms, key=lambda b: b.row_time_s)
+    lines += [
+        "",
+        f"- Row time: vinespray takes {vs.row_time_s / arm.row_time_s:.2f}x the constant-speed "
+        f"arm's time; the booms are faster ({fastest.label}: "
+        f"{fastest.row_time_s / vs.row_time_s:.2f}x vinespray's time): they cover the whole "
+        "height at once.",
+        f"- Liquid and waste: vinespray sprays {vs.metrics['liquid_l']:.2f} L "
+        f"({_pct(vs.metrics['waste'])} waste), the conventional boom "
+        f"{r['boom'].metrics['liquid_l']:.2f} L ({_pct(r['boom'].metrics['waste'])}), the "
+        f"canopy-sensing boom {r['sensing_boom'].metrics['liquid_l']:.2f} L "
+        f"({_pct(r['sensing_boom'].metrics['waste'])}).",
+        f"- Flow modulation changes the dose CV from {vs.metrics['uniformity_cv']:.3f} to "
+        f"{r['vinespray_modulated'].metrics['uniformity_cv']:.3f} (coverage "
+        f"{_pct(r['vinespray_modulated'].metrics['coverage'])}, waste "
+        f"{_pct(r['vinespray_modulated'].metrics['waste'])}).",
+        "",
+        "Coverage: share of the foliage with at least half the nominal dose; waste: share of the "
+        "liquid that misses the foliage; overdose: share of the foliage above twice the nominal "
+        "dose; dose CV: coefficient of variation over the foliage. Row time: from rest at the "
+        "start to rest past the row's end.",
+        "",
+        "![dose maps](dose_maps.png)",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_dose_maps(comp: Comparison, path: Path, *, keys: Sequence[str] = MAIN) -> Path:
+    """The dose maps of ``keys`` (relative to the nominal dose), one above the other."""
+    plt = _plt()
+    deps = [comp.results[k] for k in keys]
+    fig, axes = plt.subplots(len(deps), 1, figsize=(12, 2.2 * len(deps) + 0.6), squeeze=False)
+    xs = np.linspace(comp.row.start - 0.5, comp.row.end + 0.5, 2000)
+    lower, upper = comp.row.band(xs)
+    image = None
+    for ax, res in zip(axes[:, 0], deps, strict=True):
+        dep = res.deposit
+        image = ax.imshow(
+            dep.dose / comp.nominal_dose_l_per_m2,
+            origin="lower",
+            extent=dep.grid.extent,
+            vmin=0.0,
+            vmax=2.5,
+            cmap="viridis",
+            aspect="equal",
+        )
+        ax.plot(xs, lower, "r-", lw=0.8)
+        ax.plot(xs, upper, "r-", lw=0.8)
+        m = res.metrics
+        ax.set_title(
+            f"{res.label}: {res.row_time_s:.0f} s, {m['liquid_l']:.2f} L, coverage "
+            f"{_pct(m['coverage'])}, waste {_pct(m['waste'])}, overdose {_pct(m['overdose'])}",
+            fontsize=9,
+        )
+        ax.set_ylabel("z [m]")
+    axes[-1, 0].set_xlabel("x along the row [m]")
+    fig.colorbar(image, ax=axes[:, 0], label="dose / nominal dose", shrink=0.8)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_comparison(comp: Comparison, out_dir: str | Path, *, sweep_points: Any = None) -> None:
+    """Write ``comparison.md``, ``comparison.json`` and ``dose_maps.png`` (and, with
+    ``sweep_points`` from :func:`sweep`, ``sweep.md``, ``sweep.json``, ``tradeoff.png``) into
+    ``out_dir``, replacing it only once complete."""
+    with atomic_directory(out_dir) as tmp:
+        plot_dose_maps(comp, tmp / "dose_maps.png")
+        text = comparison_markdown(comp)
+        data = comp.as_dict()
+        if sweep_points is not None:
+            write_sweep(sweep_points, tmp)
+            text += "\n" + sweep_markdown(sweep_points)
+            data["sweep"] = [p.as_dict() for p in sweep_points]
+        (tmp / "comparison.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+        (tmp / "comparison.md").write_text(text, encoding="utf-8")
+    log.info("wrote %s", out_dir)
+
+
+def sweep_markdown(points: Sequence[SweepPoint], *, coverage: float = 0.99) -> str:
+    """The least waste of each method at ``coverage`` or more, as Markdown."""
+    best = least_waste_at(points, coverage=coverage)
+    lines = [
+        f"## Trade-off sweep (kinematic plant): least waste at >= {100 * coverage:.0f} % coverage",
+        "",
+        "| method | waste | coverage | row time [s] | liquid [L] | width x | offsets x |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key, p in best.items():
+        if p is None:
+            lines.append(f"| {LABELS[key]} | none reaches it | | | | | |")
+        else:
+            lines.append(
+                f"| {LABELS[key]} | {_pct(p['waste'])} | {_pct(p['coverage'])} | "
+                f"{p['row_time_s']:.1f} | {p['liquid_l']:.3f} | {p['width_scale']:g} | "
+                f"{p['offset_scale']:g} |"
+            )
+    lines += ["", "![trade-off](tradeoff.png)", ""]
+    return "\n".join(lines)
+
+
+def plot_tradeoff(points: Sequence[SweepPoint], path: Path) -> Path:
+    """Waste and row time against coverage for every sweep point, one colour per method."""
+    plt = _plt()
+    fig, (ax_w, ax_t) = plt.subplots(1, 2, figsize=(12, 4.5))
+    markers = dict(zip(MAIN, "osD^", strict=True))
+    for key in dict.fromkeys(p.key for p in points):
+        pts = [p for p in points if p.key == key]
+        cov = [100 * p.coverage for p in pts]
+        kw = {"marker": markers.get(key, "o"), "ls": "none", "label": LABELS[key], "alpha": 0.8}
+        ax_w.plot(cov, [100 * p.waste for p in pts], **kw)
+        ax_t.plot(cov, [p.row_time_s for p in pts], **kw)
+    for ax in (ax_w, ax_t):
+        ax.axvline(99.0, color="k", lw=0.6, ls=":")
+        ax.set_xlabel("coverage [%]")
+        ax.grid(alpha=0.3)
+    ax_w.set_ylabel("waste [%]")
+    ax_t.set_ylabel("row time [s]")
+    ax_t.set_yscale("log")
+    ax_w.legend(fontsize=8)
+    fig.suptitle("spray width and edge offset sweep (kinematic plant)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_sweep(points: Sequence[SweepPoint], out_dir: Path) -> None:
+    """``sweep.json``, ``sweep.md`` and ``tradeoff.png`` into the (temporary) ``out_dir``."""
+    plot_tradeoff(points, out_dir / "tradeoff.png")
+    data = {
+        "points": [p.as_dict() for p in points],
+        "least_waste_at_99_coverage": least_waste_at(points),
+    }
+    (out_dir / "sweep.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    (out_dir / "sweep.md").write_text(sweep_markdown(points), encoding="utf-8")

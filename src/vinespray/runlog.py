@@ -1,0 +1,363 @@
+"""The record of one run, the same whether a simulator or a robot (over ROS) produced it.
+
+A :class:`RunLog` holds one row per control step in named columns (:data:`COLUMNS`), the status
+changes (:class:`Event`), the settings and the row. What the controller measured is in columns
+ending ``_meas``; what really happened (``_true``) is known only in simulation, so over ROS those
+columns are absent rather than filled with measurements. :class:`StepRecorder` fills a log step
+by step; :func:`write_log` and :func:`read_log` store it as a folder::
+
+    log.json         source, finished, wall time, events, and anything extra (ROS timing)
+    trajectory.csv   the columns, one row per control step (docs/trajectory.md)
+    config.yaml      every setting of the run
+    row.yaml         the row that was sprayed
+
+``vinespray report LOG_DIR --out DIR`` turns such a folder into a full report.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from vinespray.config import RunConfig, config_to_yaml, load_config
+from vinespray.controller import Command, Feedback, SprayController, Status
+from vinespray.controller.types import Fault, FloatArray
+from vinespray.errors import VinesprayError
+from vinespray.io_util import atomic_write
+from vinespray.reference import LawnmowerReference
+from vinespray.robot import Gen3Sprayer
+from vinespray.row.io import load_row, save_row
+from vinespray.row.model import Row
+
+#: The log's format version (``log.json``).
+LOG_VERSION = 1
+
+#: Columns every log has, one row per control step: name -> width (docs/trajectory.md).
+COLUMNS: dict[str, int] = {
+    "t": 1,  # [s] controller time of the step (from the log's start)
+    "tau": 1,  # [s] reference time
+    "q_meas": 7,  # [rad] joint positions the step used (encoders; NaN while no feedback)
+    "p_base_meas": 1,  # [m] base position the step used (odometry; NaN while no feedback)
+    "v_base_meas": 1,  # [m/s] base velocity the step used (odometry)
+    "v_base_cmd": 1,  # [m/s] commanded base velocity
+    "qdot_cmd": 7,  # [rad/s] commanded joint velocities
+    "pump": 1,  # 1 = pump commanded on
+    "status": 1,  # vinespray.controller.Status.code (0 running ... 4 finished)
+    "p_spray_meas": 3,  # [m] spray frame position from encoders + odometry, world
+    "roll_meas": 1,  # [rad] roll of the spray frame from the encoders
+    "p_star": 2,  # [m] MPC-planned [p_Sx, p_Sz] at this time (the paper's p_S*)
+    "p_base_plan": 1,  # [m] planned base position
+    "p_arm_x_plan": 1,  # [m] planned arm x offset p_Ax
+    "mpc_solved": 1,  # 1 = an MPC solve ran in this step
+    "mpc_ms": 1,  # [ms] its wall time (NaN when none ran)
+    "mpc_slack": 1,  # softened state-bound violation of the last solve
+    "tsc_ms": 1,  # [ms] wall time of the task-space step
+    "manipulability": 1,  # of the 4D task Jacobian
+}
+#: Columns only a simulator knows (the plant's true state).
+TRUE_COLUMNS: dict[str, int] = {
+    "q_true": 7,  # [rad] true joint positions
+    "p_base_true": 1,  # [m] true base position
+    "v_base_true": 1,  # [m/s] true base velocity
+}
+#: Columns made after the run from the others (:func:`derived_columns`).
+DERIVED_COLUMNS: dict[str, int] = {
+    "d_spray_meas": 3,  # unit spray direction from the encoders, world
+    "y_ref": 2,  # [m] lawnmower reference [p_Sx, p_Sz] at tau
+    "ref_pump": 1,  # 1 = the reference has the pump on at tau
+}
+DERIVED_TRUE_COLUMNS: dict[str, int] = {
+    "p_spray_true": 3,  # [m] true spray frame position, world
+    "d_spray_true": 3,  # true unit spray direction, world
+}
+
+
+class Event(NamedTuple):
+    """A change of the controller's status (or of its reason)."""
+
+    t: float  # [s] log time
+    status: Status
+    fault: Fault | None
+    reason: str
+
+
+@dataclass(eq=False)
+class RunLog:
+    """One run: its settings, row, reference, columns and status changes."""
+
+    config: RunConfig
+    row: Row
+    reference: LawnmowerReference
+    columns: dict[str, FloatArray]
+    events: list[Event] = field(default_factory=list)
+    wall_time_s: float = math.nan  # [s]
+    finished: bool = False  # the controller reached FINISHED (not a time limit or an abort)
+    source: str = "simulation"  # or "ros"
+    extra: dict[str, Any] = field(default_factory=dict)  # e.g. the ROS loop's timing
+
+    @property
+    def has_truth(self) -> bool:
+        """True if the log has the plant's true state (a simulation)."""
+        return "q_true" in self.columns
+
+    def best(self, name: str) -> FloatArray:
+        """The true column ``name_true`` when the log has it, else the measured ``name_meas``."""
+        return self.columns[f"{name}_true" if self.has_truth else f"{name}_meas"]
+
+    @property
+    def statuses(self) -> list[Status]:
+        """The status of each step."""
+        return [Status.from_code(c) for c in self.columns["status"]]
+
+    @property
+    def sim_time_s(self) -> float:
+        t = self.columns["t"]
+        return float(t[-1] - t[0]) if t.size else 0.0
+
+    @property
+    def realtime_factor(self) -> float:
+        wall = self.wall_time_s
+        return self.sim_time_s / wall if wall > 0 and math.isfinite(wall) else math.inf
+
+
+class StepRecorder:
+    """Builds a :class:`RunLog` one control step at a time (the simulator and the ROS node)."""
+
+    def __init__(
+        self,
+        config: RunConfig,
+        row: Row,
+        controller: SprayController,
+        *,
+        reference: LawnmowerReference,
+        truth: bool,
+        source: str,
+    ) -> None:
+        self.config, self.row, self.ctl = config, row, controller
+        self.reference = reference
+        self.source = source
+        self._layout = {**COLUMNS, **(TRUE_COLUMNS if truth else {})}
+        self._rows: list[FloatArray] = []
+        self.events: list[Event] = []
+        self._last: tuple[Status, str] | None = None
+        self._wall0 = time.perf_counter()
+        self._nan_q = np.full(7, math.nan)
+
+    @property
+    def n(self) -> int:
+        """Steps recorded."""
+        return len(self._rows)
+
+    def record(
+        self,
+        t: float,
+        fb: Feedback | None,
+        cmd: Command,
+        *,
+        q_true: FloatArray | None = None,
+        p_base_true: float = math.nan,
+        v_base_true: float = math.nan,
+    ) -> Event | None:
+        """Add the step at log time ``t`` [s] that used feedback ``fb`` and sent ``cmd``;
+        returns the :class:`Event` if the status or its reason changed."""
+        info = self.ctl.info
+        q_meas, p_meas, v_meas = (
+            (self._nan_q, math.nan, math.nan) if fb is None else (fb.q, fb.p_base, fb.v_base)
+        )
+        parts: list[Any] = [
+            t,
+            self.ctl.tau,
+            q_meas,
+            p_meas,
+            v_meas,
+            cmd.v_base,
+            cmd.qdot,
+            float(cmd.pump),
+            cmd.status.code,
+            info.p_world_spray,
+            info.roll,
+            info.p_star,
+            info.p_base_plan,
+            info.p_arm_x_plan,
+            float(info.mpc_solved),
+            1e3 * info.mpc_time_s if info.mpc_solved else math.nan,
+            info.mpc_slack,
+            1e3 * info.tsc_time_s,
+            info.manipulability,
+        ]
+        if "q_true" in self._layout:
+            parts += [self._nan_q if q_true is None else q_true, p_base_true, v_base_true]
+        self._rows.append(np.hstack(parts).astype(float))
+        if (cmd.status, cmd.reason) != self._last:
+            self._last = (cmd.status, cmd.reason)
+            event = Event(t, cmd.status, cmd.fault, cmd.reason)
+            self.events.append(event)
+            return event
+        return None
+
+    def log(
+        self, *, arm: Gen3Sprayer, finished: bool, extra: dict[str, Any] | None = None
+    ) -> RunLog:
+        """The log so far, with the derived columns (:func:`derived_columns`)."""
+        width = sum(self._layout.values())
+        table = np.vstack(self._rows) if self._rows else np.empty((0, width))
+        columns: dict[str, FloatArray] = {}
+        start = 0
+        for name, w in self._layout.items():
+            block = table[:, start : start + w]
+            columns[name] = block[:, 0].copy() if w == 1 else block.copy()
+            start += w
+        columns.update(derived_columns(columns, arm=arm, reference=self.reference))
+        return RunLog(
+            config=self.config,
+            row=self.row,
+            reference=self.reference,
+            columns=columns,
+            events=list(self.events),
+            wall_time_s=time.perf_counter() - self._wall0,
+            finished=finished,
+            source=self.source,
+            extra=dict(extra or {}),
+        )
+
+
+def spray_poses(
+    q: FloatArray, p_base: FloatArray, arm: Gen3Sprayer
+) -> tuple[FloatArray, FloatArray]:
+    """World spray positions (K, 3) [m] and unit directions (K, 3) for joint positions ``q``
+    (K, 7) and base positions ``p_base`` (K,); NaN where an input is not finite."""
+    n = q.shape[0]
+    p_world, d_world = np.full((n, 3), math.nan), np.full((n, 3), math.nan)
+    finite = np.isfinite(q).all(axis=1) & np.isfinite(p_base)
+    for i in np.flatnonzero(finite):
+        p_arm, d_arm = arm.spray_point_direction(q[i])
+        p_world[i] = np.add(p_arm, arm.mount_offset)
+        p_world[i, 0] += p_base[i]
+        d_world[i] = d_arm
+    return p_world, d_world
+
+
+def derived_columns(
+    columns: dict[str, FloatArray], *, arm: Gen3Sprayer, reference: LawnmowerReference
+) -> dict[str, FloatArray]:
+    """The :data:`DERIVED_COLUMNS` (and, with the true state, :data:`DERIVED_TRUE_COLUMNS`) of
+    recorded columns: spray directions from the joint positions, the reference at ``tau``."""
+    tau = columns["tau"]
+    out: dict[str, FloatArray] = {
+        "d_spray_meas": spray_poses(columns["q_meas"], columns["p_base_meas"], arm)[1],
+        "y_ref": np.asarray(reference.position(tau), dtype=float).reshape(tau.size, 2),
+        "ref_pump": np.asarray(reference.pump(tau), dtype=float).reshape(tau.size),
+    }
+    if "q_true" in columns:
+        out["p_spray_true"], out["d_spray_true"] = spray_poses(
+            columns["q_true"], columns["p_base_true"], arm
+        )
+    return out
+
+
+# ----------------------------------------------------------------------------- on disk
+
+
+class LogError(VinesprayError):
+    """A run-log folder is missing a file or holds something that is not a run log."""
+
+
+def write_log(log: RunLog, out_dir: str | Path) -> list[Path]:
+    """Write ``log`` into the folder ``out_dir`` (each file atomically); returns the files."""
+    from vinespray.report.trajectory import write_trajectory_csv
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {
+        "version": LOG_VERSION,
+        "source": log.source,
+        "finished": log.finished,
+        "wall_time_s": log.wall_time_s if math.isfinite(log.wall_time_s) else None,
+        "reference_duration_s": log.reference.duration,
+        "events": [
+            {
+                "t": e.t,
+                "status": e.status.value,
+                "fault": None if e.fault is None else e.fault.value,
+                "reason": e.reason,
+            }
+            for e in log.events
+        ],
+        **({"extra": log.extra} if log.extra else {}),
+    }
+    paths = [out / "log.json", out / "config.yaml", out / "row.yaml", out / "trajectory.csv"]
+    with atomic_write(paths[0]) as fh:
+        json.dump(meta, fh, indent=1)
+        fh.write("\n")
+    with atomic_write(paths[1]) as fh:
+        fh.write(config_to_yaml(log.config))
+    save_row(log.row, paths[2])
+    write_trajectory_csv(log.columns, paths[3])
+    return paths
+
+
+def read_log(log_dir: str | Path) -> RunLog:
+    """Read a folder written by :func:`write_log` (a simulated run or the ROS controller's
+    ``~log_dir``)."""
+    from vinespray.assembly import build_run
+    from vinespray.report.trajectory import read_trajectory_csv
+
+    folder = Path(log_dir)
+    meta_path = folder / "log.json"
+    for name in ("log.json", "config.yaml", "row.yaml", "trajectory.csv"):
+        if not (folder / name).is_file():
+            raise LogError(f"{folder}: not a vinespray run log (no {name})")
+    try:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        version = meta["version"]
+        events = [
+            Event(
+                float(e["t"]),
+                Status(e["status"]),
+                Fault(e["fault"]) if e["fault"] else None,
+                str(e["reason"]),
+            )
+            for e in meta["events"]
+        ]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise LogError(f"{meta_path}: not a vinespray run log ({exc})") from None
+    if version != LOG_VERSION:
+        raise LogError(f"{meta_path}: version = {version!r}: expected {LOG_VERSION}")
+    config = load_config(folder / "config.yaml")
+    row = load_row(folder / "row.yaml")
+    flat = read_trajectory_csv(folder / "trajectory.csv")
+    columns = _unflatten(flat, meta_path.with_name("trajectory.csv"))
+    parts = build_run(config, row)
+    return RunLog(
+        config=config,
+        row=row,
+        reference=parts.reference,
+        columns=columns,
+        events=events,
+        wall_time_s=math.nan if meta.get("wall_time_s") is None else float(meta["wall_time_s"]),
+        finished=bool(meta.get("finished", False)),
+        source=str(meta.get("source", "simulation")),
+        extra=dict(meta.get("extra", {})),
+    )
+
+
+def _unflatten(flat: dict[str, FloatArray], path: Path) -> dict[str, FloatArray]:
+    """Columns by name from the CSV's split ones (``q_meas_1..7``, ``p_spray_meas_x/y/z``)."""
+    from vinespray.report.trajectory import column_names
+
+    layouts = {**COLUMNS, **DERIVED_COLUMNS, **TRUE_COLUMNS, **DERIVED_TRUE_COLUMNS}
+    out: dict[str, FloatArray] = {}
+    for name, width in layouts.items():
+        example = {name: np.zeros((1, width)) if width > 1 else np.zeros(1)}
+        parts = column_names(example)
+        if all(p in flat for p in parts):
+            out[name] = flat[parts[0]] if width == 1 else np.column_stack([flat[p] for p in parts])
+        elif name in COLUMNS:
+            raise LogError(f"{path}: column {parts[0]} is missing")
+    return out
