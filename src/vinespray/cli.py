@@ -158,7 +158,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     row, config = _load(args)
     check_replaceable(args.out)  # before minutes of simulation, not after
     _warn_row(row, config)
-    name = row.name or Path(args.row).stem
+    name = row.display_name
     progress = Progress(f"spraying {name}", enabled=not args.quiet)
     try:
         run = simulate(config, row, progress=progress)
@@ -201,7 +201,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
     check_replaceable(args.out)
     run = read_log(args.log_dir)
-    name = run.row.name or Path(args.log_dir).name
+    name = run.row.display_name
     progress = Progress("writing the report", enabled=not args.quiet)
     try:
         metrics = write_run_report(

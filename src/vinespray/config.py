@@ -360,7 +360,8 @@ def _emit(obj: Any, indent: int, auto: tuple[str, ...], out: list[str]) -> None:
         doc = docs.get(f.name, "")
         comment = f"  # {doc}" if doc else ""
         if dataclasses.is_dataclass(value):
-            out.append(f"{pad}{f.name}:{comment}")
+            doc = doc or (inspect.getdoc(type(value)) or "").splitlines()[0]
+            out.append(f"{pad}{f.name}:  # {doc}")
             _emit(value, indent + 1, (), out)
         elif f.name in auto:
             out.append(f"{pad}{f.name}: {AUTO}{comment} (now {_yaml_value(to_mapping(value))})")

@@ -32,7 +32,7 @@ class TaskSpaceConfig:
     position_margin: float = 0.05  # [rad] joints stop this far inside their ranges
     velocity_fraction: float = 1.0  # [-] fraction of the joint speed limits the QP may use
     manipulability_min: float = 0.2  # [-] below this sqrt(det(J J^T)) the task is scaled down
-    solver: SolverName = "active_set"
+    solver: SolverName = "active_set"  # QP solver: active_set (own) or clarabel (reference)
     max_iterations: int = 50  # active-set changes before giving up on exact tracking
     q_d: tuple[float, ...] | None = None  # [rad] preferred pose (7,); None: the robot's q_d
 

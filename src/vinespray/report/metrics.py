@@ -180,7 +180,7 @@ def run_metrics(run: RunLog, *, spray: dict[str, float] | None = None) -> dict[s
     t = c["t"]
     out: dict[str, Any] = {
         "row": {
-            "name": run.row.name,
+            "name": run.row.display_name,
             "length_m": run.row.length,
             "foliage_area_m2": run.row.foliage_area,
         },

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from itertools import pairwise
+from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -134,7 +135,10 @@ def make_segment(
 
 def overlap_problem(segments: tuple[Segment, ...], i: int) -> str:
     """What is wrong with segment ``i`` found by :func:`first_overlap`, starting with its x[0]."""
-    return f"{segments[i].start}: overlaps segment {i - 1}, which ends at x = {segments[i - 1].end}"
+    start, end = segments[i].start, segments[i - 1].end
+    if start == end:
+        return f"{start}: touches segment {i - 1}, which ends there: merge them or leave a gap"
+    return f"{start}: overlaps segment {i - 1}, which ends at x = {end}"
 
 
 def first_overlap(segments: tuple[Segment, ...]) -> int | None:
@@ -161,6 +165,13 @@ class Row:
         i = first_overlap(self.segments)
         if i is not None:
             raise RowError(f"{where}segments[{i}].x[0] = {overlap_problem(self.segments, i)}")
+
+    @property
+    def display_name(self) -> str:
+        """The row's name, else its file's name without the suffix, else ``"row"``."""
+        if self.name:
+            return self.name
+        return Path(self.source).stem if self.source else "row"
 
     @property
     def start(self) -> float:

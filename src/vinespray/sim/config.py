@@ -77,7 +77,7 @@ class SensorConfig:
 class SimConfig:
     """The simulated robot and run."""
 
-    plant: Literal["physics", "kinematic"] = "physics"
+    plant: Literal["physics", "kinematic"] = "physics"  # MuJoCo physics or exact kinematics
     physics_dt: float = 0.002  # [s] MuJoCo step
     base_accel_max: float = 0.5  # [m/s^2] the vehicle's own acceleration limit
     lead_in: float = 0.3  # [m] the spray frame starts this far before the first segment
@@ -88,7 +88,7 @@ class SimConfig:
     #: so a run's result does not depend on the machine's load
     real_time_deadlines: bool = False
     sensors: SensorConfig = field(default_factory=SensorConfig)
-    faults: tuple[FaultConfig, ...] = ()
+    faults: tuple[FaultConfig, ...] = ()  # injected faults: kind, start [s], duration [s], ...
 
     def __post_init__(self) -> None:
         require(

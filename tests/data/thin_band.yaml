@@ -1,0 +1,7 @@
+# A test fixture: one short vine whose foliage is only 0.25 m high in the middle, thinner than
+# the default strokes' turn offsets allow (the feasibility warning).
+name: thin-band
+segments:
+  - x:     [0.3, 0.6, 0.9]
+    lower: [0.60, 0.70, 0.60]
+    upper: [1.10, 0.95, 1.10]
