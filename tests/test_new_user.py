@@ -18,7 +18,6 @@ from vinespray.config import (
     DERIVED,
     PRESETS,
     RunConfig,
-    config_to_yaml,
     field_docs,
     load_config,
     preset_config,

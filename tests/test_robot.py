@@ -350,3 +350,36 @@ def test_spray_point_direction_matches_the_pose() -> None:
         pose = arm.spray_pose(q)
         assert np.allclose(p, pose[:3, 3], atol=1e-15)
         assert np.allclose(d, pose[:3, 2], atol=1e-15)
+
+
+def test_limits_are_read_from_the_mjcf() -> None:
+    """One source of truth: the joint ranges, servo limits and preferred pose of the MJCF,
+    parsed here independently of MuJoCo."""
+    import xml.etree.ElementTree as ET
+
+    from vinespray.robot import MODEL_PATH, template_limits
+
+    tree = ET.parse(MODEL_PATH).getroot()
+    defaults = {
+        d.get("class"): d.find("velocity").attrib
+        for d in tree.iter("default")
+        if d.get("class")
+        if d.find("velocity") is not None
+    }
+    joints = {j.get("name"): j for j in tree.iter("joint")}
+    limits = template_limits()
+    assert limits.n_joints == 7
+    for i in range(7):
+        joint = joints[f"joint_{i + 1}"]
+        lo, hi = (float(v) for v in joint.get("range").split())
+        assert (limits.q_min[i], limits.q_max[i]) == (lo, hi)
+        servo = defaults[joint.get("class")]
+        assert limits.qdot_max[i] == float(servo["ctrlrange"].split()[1])
+        assert limits.tau_max[i] == float(servo["forcerange"].split()[1])
+    key = next(k for k in tree.iter("key") if k.get("name") == "spray")
+    np.testing.assert_array_equal(
+        limits.q_preferred, [float(v) for v in key.get("qpos").split()][1:]
+    )
+    hull = next(g for g in tree.iter("geom") if g.get("name") == "hull")
+    size = [float(v) for v in hull.get("size").split()]
+    assert limits.hull_half == (size[0], size[1])
