@@ -37,19 +37,11 @@ class Sensors:
         self.faults = faults
         self._rng = rng
         self._frozen_q: FloatArray | None = None
-        self._exact = not (
-            config.joint_noise > 0
-            or config.joint_resolution > 0
-            or config.odometry_slip != 0
-            or config.odometry_noise > 0
-        )
 
     def read(self, t: float, q: FloatArray, p_base: float, v_base: float) -> Feedback | None:
         """Feedback taken at ``t`` [s] from the true joints ``q`` (7,), base position and speed."""
         c = self.config
         faults = self.faults
-        if self._exact and not faults.faults:  # no noise, slip or fault: the true state
-            return Feedback(t, q.astype(float), p_base, v_base)  # (astype copies)
         if faults.active("dropout", t):
             return None
         q_meas = q
@@ -63,10 +55,11 @@ class Sensors:
             q_meas = self._frozen_q
         else:
             self._frozen_q = None
-        p_meas = p_base * (1.0 + c.odometry_slip) + faults.started("odometry_jump", t)
+        p_meas = p_base * (1.0 + c.odometry_slip) if c.odometry_slip else p_base
+        p_meas += faults.started("odometry_jump", t)
         if c.odometry_noise > 0:
             p_meas += float(self._rng.normal(0.0, c.odometry_noise))
-        v_meas = v_base * (1.0 + c.odometry_slip)
+        v_meas = v_base * (1.0 + c.odometry_slip) if c.odometry_slip else v_base
         if faults.active("nan_burst", t):
             q_meas = np.full_like(q, np.nan)
             p_meas = float("nan")
