@@ -205,9 +205,9 @@ def test_parse_row_takes_a_mapping_and_numpy_arrays():
 @pytest.mark.parametrize("kind", ["missing", "directory", "not_utf8", "suffix"])
 def test_file_problems_are_row_errors_with_the_path(tmp_path, kind):
     if kind == "missing":
-        path, what = tmp_path / "nope.yaml", "no such file"
+        path, what = tmp_path / "nope.yaml", "no such row file"
     elif kind == "directory":
-        path, what = tmp_path / "dir.yaml", "is a directory"
+        path, what = tmp_path / "dir.yaml", "is a folder"
         path.mkdir()
     elif kind == "not_utf8":
         path, what = write(tmp_path, "bad.yaml", b"name: \xff\xfe\n"), "not UTF-8"

@@ -206,19 +206,11 @@ def load_config(path: str | Path) -> RunConfig:
 
     An optional top-level ``preset: paper`` starts from a named preset instead of the defaults.
     """
+    from vinespray.io_util import read_text
     from vinespray.row.io import strict_yaml  # one strict YAML reader for rows and settings
 
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{source}: no such configuration file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{source}: is a folder, not a configuration file") from None
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{source}: cannot read: not UTF-8 text") from None
+    text = read_text(path, what="configuration file", error=ConfigError)
     data = strict_yaml(text, source=source, error=ConfigError)
     try:
         return config_from_mapping(data)

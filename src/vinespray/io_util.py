@@ -128,3 +128,21 @@ def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+def read_text(path: str | os.PathLike[str], *, what: str, error: type[Exception]) -> str:
+    """The UTF-8 text of the file ``path`` (a byte-order mark dropped); a missing, unreadable or
+    non-UTF-8 file raises ``error`` with one line naming it as ``what`` (e.g. "row file")."""
+    source = str(path)
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise error(f"{source}: no such {what}") from None
+    except IsADirectoryError:
+        raise error(f"{source}: is a folder, not a {what}") from None
+    except OSError as exc:
+        raise error(f"{source}: cannot read: {exc.strerror or exc}") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise error(f"{source}: byte {exc.start}: not UTF-8 text") from None

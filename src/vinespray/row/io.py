@@ -33,7 +33,7 @@ import numpy as np
 import yaml
 
 from vinespray.errors import RowError, VinesprayError
-from vinespray.io_util import atomic_write
+from vinespray.io_util import atomic_write, read_text
 from vinespray.row.model import (
     Row,
     first_overlap,
@@ -380,19 +380,7 @@ def write_row_csv(row: Row, path: str | os.PathLike[str], *, comment: str | None
 
 
 def _read_text(path: str | os.PathLike[str]) -> str:
-    source = str(path)
-    try:
-        data = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise RowError(f"{source}: no such file") from None
-    except IsADirectoryError:
-        raise RowError(f"{source}: is a directory, not a row file") from None
-    except OSError as exc:
-        raise RowError(f"{source}: cannot read: {exc.strerror or exc}") from None
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise RowError(f"{source}: byte {exc.start}: not UTF-8 text") from None
+    return read_text(path, what="row file", error=RowError)
 
 
 def _write_bytes(path: str | os.PathLike[str], text: str) -> None:
