@@ -70,7 +70,7 @@ def test_load_config_names_the_file(tmp_path: Path) -> None:
     bad.write_text("mpc: {horizon: [\n", encoding="utf-8")
     with pytest.raises(ConfigError, match=r"bad\.yaml: line 2, column 1: invalid YAML"):
         load_config(bad)
-    with pytest.raises(ConfigError, match=r"missing\.yaml: cannot read"):
+    with pytest.raises(ConfigError, match=r"missing\.yaml: no such configuration file"):
         load_config(tmp_path / "missing.yaml")
     good = tmp_path / "good.yaml"
     good.write_text("sim:\n  plant: kinematic\n", encoding="utf-8")

@@ -279,7 +279,7 @@ def test_csv_errors_name_the_file_and_line(tmp_path, text, message):
 
 
 def test_csv_file_problems(tmp_path):
-    with pytest.raises(RowError, match="no such file"):
+    with pytest.raises(RowError, match="no such row file"):
         read_row_csv(tmp_path / "none.csv")
     with pytest.raises(RowError, match="not UTF-8"):
         load_row(write(tmp_path, "b.csv", b"segment,x,lower,upper\n0,\x80,1,2\n"))
