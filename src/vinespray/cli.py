@@ -95,6 +95,26 @@ def _load(args: argparse.Namespace) -> tuple[Row, RunConfig]:
     return row, config
 
 
+def _canopy_from_row(row: Row, config: RunConfig) -> RunConfig:
+    """``config`` with the canopy's distance from the path that the row records (a detected
+    row does), warning when the configured one differs."""
+    import dataclasses
+
+    canopy_y = getattr(row, "canopy_y", None)
+    if canopy_y is None:
+        return config
+    configured = config.robot.canopy_y
+    if abs(canopy_y - configured) > 0.01:
+        log.warning(
+            "%s: the canopy is %.3f m from the path (canopy_y), robot.canopy_y = %.3f m: "
+            "spraying at the row's",
+            row.source or row.display_name,
+            canopy_y,
+            configured,
+        )
+    return config.replace(robot=dataclasses.replace(config.robot, canopy_y=float(canopy_y)))
+
+
 def _warn_row(row: Row, config: RunConfig) -> None:
     from vinespray.feasibility import check_row
 
@@ -153,10 +173,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     from vinespray.config import paper_config, paper_reference
     from vinespray.io_util import check_replaceable
     from vinespray.report.run_report import write_run_report
+    from vinespray.row.io import load_row
     from vinespray.sim.loop import simulate
 
     row, config = _load(args)
+    truth = load_row(args.truth) if args.truth else None
     check_replaceable(args.out)  # before minutes of simulation, not after
+    config = _canopy_from_row(row, config)
     _warn_row(row, config)
     name = row.display_name
     progress = Progress(f"spraying {name}", enabled=not args.quiet)
@@ -181,6 +204,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             paper_run=paper_run,
             title=f"vinespray run: {name}",
             bags=args.bag,
+            truth=truth,
             progress=progress,
         )
     finally:
@@ -311,6 +335,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--bag",
         action="store_true",
         help="also write the run as a ROS 1 bag and MCAP (run.bag, run.mcap)",
+    )
+    p.add_argument(
+        "--truth",
+        metavar="ROW",
+        help="measure the spray on this canopy (the true one) instead of the sprayed row",
     )
     p.add_argument(
         "--strict",

@@ -16,23 +16,28 @@ from typing import Any
 from vinespray.io_util import atomic_directory
 from vinespray.report.figures import write_run_figures
 from vinespray.report.metrics import run_metrics
+from vinespray.row.model import Row
 from vinespray.runlog import RunLog, write_log
 from vinespray.spray import Deposit, deposit, spray_metrics
 
 log = logging.getLogger(__name__)
 
 
-def spray_deposit(run: RunLog) -> tuple[Deposit, dict[str, float]]:
-    """Deposit of the run from the simulated spray-frame pose and the pump, and its metrics."""
+def spray_deposit(run: RunLog, *, truth: Row | None = None) -> tuple[Deposit, dict[str, float]]:
+    """Deposit of the run from the spray-frame pose (true in simulation, measured over ROS) and
+    the pump, and its metrics; on the canopy ``truth`` (its own distance from the path where it
+    records one) instead of the row the run sprayed, when given."""
     c = run.columns
     cfg = run.config
+    canopy = truth or run.row
+    canopy_y = getattr(canopy, "canopy_y", None)
     dep = deposit(
         c["t"],
         run.best("p_spray"),
         run.best("d_spray"),
         c["pump"] > 0.5,
-        row=run.row,
-        canopy_y=cfg.robot.canopy_y,
+        row=canopy,
+        canopy_y=cfg.robot.canopy_y if canopy_y is None else float(canopy_y),
         nozzle=cfg.nozzle,
         config=cfg.deposition,
         reference_speed=cfg.reference.speed,
@@ -43,10 +48,15 @@ def spray_deposit(run: RunLog) -> tuple[Deposit, dict[str, float]]:
     return dep, metrics
 
 
-def evaluate(run: RunLog) -> tuple[dict[str, Any], Deposit]:
-    """The run's metrics (including spray) and its deposit."""
-    dep, spray = spray_deposit(run)
-    return run_metrics(run, spray=spray), dep
+def evaluate(run: RunLog, *, truth: Row | None = None) -> tuple[dict[str, Any], Deposit]:
+    """The run's metrics (including spray, measured on ``truth`` when given) and its deposit."""
+    dep, spray = spray_deposit(run, truth=truth)
+    metrics = run_metrics(run, spray=spray)
+    metrics["canopy"] = {
+        "sprayed": run.row.source or run.row.display_name,
+        "truth": (truth.source or truth.display_name) if truth is not None else None,
+    }
+    return metrics, dep
 
 
 def _fmt(value: float, digits: int = 3) -> str:
@@ -159,17 +169,20 @@ def write_run_report(
     paper_run: RunLog | None = None,
     title: str = "vinespray run",
     bags: bool = False,
+    truth: Row | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> dict[str, Any]:
     """Evaluate ``run`` and write its folder: the run log itself
     (:func:`vinespray.runlog.write_log`, so ``vinespray report`` can redo this), the metrics,
     the figures and ``report.md``; ``bags`` adds the run as a ROS 1 bag and MCAP
-    (:func:`vinespray.report.bag.write_bags`). ``progress(fraction)`` follows the writing. Files
+    (:func:`vinespray.report.bag.write_bags`); ``truth``: the canopy on which the spray is
+    measured (the true one, when the run sprayed a detected one). ``progress(fraction)`` follows
+    the writing. Files
     in ``out_dir`` that vinespray did not write are kept
     (:func:`vinespray.io_util.atomic_directory`).
     """
     say = progress or (lambda _fraction: None)
-    metrics, dep = evaluate(run)
+    metrics, dep = evaluate(run, truth=truth)
     paper = run_metrics(paper_run) if paper_run is not None else None
     if paper is not None:
         metrics["paper_setup"] = {
