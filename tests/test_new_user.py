@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from vinespray.cli import PRESET_NAMES, main, run_problems
+from vinespray.cli import main, run_problems
 from vinespray.config import (
     AUTO,
     DERIVED,
@@ -121,10 +121,11 @@ def test_version_is_written_and_checked(tmp_path: Path, capsys: pytest.CaptureFi
         load_config(new)
 
 
-def test_presets_come_from_one_registry() -> None:
-    assert tuple(PRESETS) == PRESET_NAMES
+def test_presets_come_from_one_registry(capsys: pytest.CaptureFixture[str]) -> None:
     for name in PRESETS:
         assert preset_config(name).preset == name
+    assert main(["config", "--print-defaults", "--preset", "nope"]) == 2
+    assert "preset = 'nope': expected one of default, paper" in capsys.readouterr().err
 
 
 # ------------------------------------------------------- 2. a broken run reports success

@@ -33,8 +33,6 @@ log = logging.getLogger("vinespray")
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 1
 EXIT_RUN_FAILED = 1  # with --strict: the run went wrong (run_problems)
-#: the presets' names (:data:`vinespray.config.PRESETS` is the registry; a test checks they agree)
-PRESET_NAMES = ("default", "paper")
 
 #: modules that add their own sub-commands: each has ``register(subparsers)``, which adds its
 #: parsers with ``set_defaults(func=handler)``, ``handler(args) -> exit code``; they import
@@ -309,9 +307,9 @@ def build_parser() -> argparse.ArgumentParser:
     def with_preset(p: argparse.ArgumentParser) -> None:
         p.add_argument(
             "--preset",
-            choices=PRESET_NAMES,
             default="default",
-            help="settings to start from when no --config is given",
+            help="settings to start from when no --config is given: a preset of "
+            "vinespray.config.PRESETS (default, paper; an unknown name lists them)",
         )
 
     def with_row(p: argparse.ArgumentParser) -> None:
