@@ -1,4 +1,4 @@
-"""Task-space MPC: the exact condensed dual active-set solver against an independent solve.
+"""Task-space MPC: the condensed QPs solved by DAQP against an independent solve.
 
 The reference is the sparse QP written directly from the paper's equations (2-12): states and
 inputs as variables, the dynamics as equality constraints, solved by cvxpy + Clarabel with tight
@@ -267,8 +267,8 @@ def test_one_step_with_active_input_bound() -> None:
     x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     sol = TaskSpaceMPC(cfg).solve(x0, np.array([[0.0, 1.5]]))
     assert sol.u[0, 2] == pytest.approx(1.5, abs=1e-12)
-    assert sol.active_u[0, 2] == 1 and sol.dual_u[0, 2] < 0  # raising u_max lowers the cost
-    assert sol.u[0, 0] == pytest.approx(0.0, abs=1e-15) and sol.active_u[0, 0] == 0
+    assert sol.dual_u[0, 2] < 0  # raising u_max lowers the cost
+    assert sol.u[0, 0] == pytest.approx(0.0, abs=1e-15) and sol.dual_u[0, 0] == 0
 
 
 # -- against the independent sparse formulation ------------------------------------------------
@@ -322,12 +322,13 @@ def test_many_active_bounds_and_custom_bounds() -> None:
     y_ref = np.stack([2.0 + 0 * t, 0.8 + 0.6 * np.sign(np.sin(3 * t))], axis=1)
     sol = assert_matches_reference(cfg, x0, y_ref, soft=False)
     assert sol.n_active >= 15
-    codes = sol.active_x
-    lo, hi = np.array(cfg.x_min), np.array(cfg.x_max)
-    np.testing.assert_allclose(
-        sol.x[1:][codes == -1], np.broadcast_to(lo, codes.shape)[codes == -1]
-    )
-    np.testing.assert_allclose(sol.x[1:][codes == 1], np.broadcast_to(hi, codes.shape)[codes == 1])
+    # A bound with a multiplier holds with equality: raising a lower bound costs (dual > 0),
+    # raising an upper bound saves (dual < 0).
+    lower, upper = sol.dual_x > 0, sol.dual_x < 0
+    assert (lower | upper).sum() >= 5
+    lo, hi = np.broadcast_to(cfg.x_min, lower.shape), np.broadcast_to(cfg.x_max, upper.shape)
+    np.testing.assert_allclose(sol.x[1:][lower], lo[lower], atol=1e-9)
+    np.testing.assert_allclose(sol.x[1:][upper], hi[upper], atol=1e-9)
 
 
 def test_equality_bound_and_dependent_active_rows() -> None:
@@ -380,7 +381,7 @@ def test_measured_state_outside_bounds_is_softened(seed: int) -> None:
     y_ref = np.stack([np.linspace(0, 0.6, 20), np.full(20, 1.5)], axis=1)
     sol = assert_matches_reference(cfg, x0, y_ref, soft=True)
     assert sol.found and sol.slack_max > 0.01
-    assert np.any(np.abs(sol.active_x) == 2)
+    assert np.isclose(np.abs(sol.dual_x), cfg.state_penalty).any()  # softened
     # The penalty is exact: the softened rows are as few and as small as the dynamics allow, so
     # the arm offset comes back inside its bound within the horizon.
     assert abs(sol.x[-1, 1]) <= 0.3 + 1e-9
@@ -435,15 +436,16 @@ def test_duals_are_sensitivities_to_the_bounds() -> None:
     h = 1e-6
     checked = 0
     for name, dual, codes in (
-        ("u_min", sol.dual_u, -sol.active_u),
-        ("u_max", sol.dual_u, sol.active_u),
-        ("x_min", sol.dual_x, -sol.active_x),
-        ("x_max", sol.dual_x, sol.active_x),
+        ("u_min", sol.dual_u, 1),
+        ("u_max", sol.dual_u, -1),
+        ("x_min", sol.dual_x, 1),
+        ("x_max", sol.dual_x, -1),
     ):
         for i, bound in enumerate(getattr(cfg, name)):
             if not math.isfinite(bound):
                 continue
-            expected = float(np.sum(dual[:, i][codes[:, i] == 1]))
+            # a lower bound's multiplier is >= 0, an upper bound's <= 0
+            expected = float(np.sum(dual[:, i][np.sign(dual[:, i]) == codes]))
             moved = list(getattr(cfg, name))
             moved[i] += h
             again = TaskSpaceMPC(cfg.replace(**{name: tuple(moved)})).solve(x0, y_ref)
@@ -481,36 +483,13 @@ def test_warm_start_gives_the_same_solutions() -> None:
     assert sum(s.iterations for s in warm) < sum(s.iterations for s in cold)
 
 
-def test_warm_guess_shifts_and_keeps_the_horizon_end() -> None:
-    """Hand-worked: N = 10, x axis rows in blocks of 10 steps (a_Bx, a_Ax, p_Bx, ...)."""
-    from vinespray.mpc.active_set import ActiveSetResult, SolveStatus
-
-    mpc = TaskSpaceMPC(MPCConfig(horizon=10))
-    ax = mpc._axes[0]
-    assert ax.warm_guess() is None
-    i = np.intp
-    ax.warm = ActiveSetResult(
-        SolveStatus.OPTIMAL, 0,
-        active=np.array([0, 5, 9, 39], dtype=i), side=np.array([1, -1, 1, -1], dtype=i),
-        mu_active=np.ones(4),
-        saturated=np.array([20, 33], dtype=i), saturated_side=np.array([1, -1], dtype=i),
-        mu_saturated=np.ones(2), v=np.zeros(60),
-    )  # fmt: skip
-    guess = ax.warm_guess()
-    assert guess is not None
-    # step 0 leaves; 5 -> 4; the last steps 9 and 39 stay and also move one step earlier
-    got = sorted(zip(guess.active.tolist(), guess.side.tolist(), strict=True))
-    assert got == [(4, -1), (8, 1), (9, 1), (38, -1), (39, -1)]
-    assert guess.saturated.tolist() == [32]
-    assert guess.saturated_side.tolist() == [-1]
-
-
 def test_dense_gain_and_rollout_paths_agree() -> None:
     cfg = MPCConfig(horizon=40)
     dense = TaskSpaceMPC(cfg)
     rolled = TaskSpaceMPC(cfg)
-    assert dense._dense
-    rolled._dense = False
+    assert all(ax.dense for ax in dense._axes)
+    for ax in rolled._axes:
+        ax.dense = False
     for a, b in zip(
         closed_loop(dense, 30, warm=True), closed_loop(rolled, 30, warm=True), strict=True
     ):
@@ -518,12 +497,12 @@ def test_dense_gain_and_rollout_paths_agree() -> None:
 
 
 def test_long_horizon_matches_reference() -> None:
-    """N = 200 uses the per-axis gain and rollout path (no full-trajectory gain)."""
+    """N = 200: the x axis' states by integration (no full-trajectory gain)."""
     rng = np.random.default_rng(21)
     cfg = MPCConfig(horizon=200)
     x0, y_ref = random_problem(rng, 200, cfg.dt, "smooth")
     y_ref[100:, 1] += 0.8  # a height step half way: active bounds late in the horizon
-    assert not TaskSpaceMPC(cfg)._dense
+    assert not TaskSpaceMPC(cfg)._axes[0].dense
     sol = assert_matches_reference(cfg, x0, y_ref, soft=False)
     assert sol.n_active > 0
 
@@ -554,62 +533,10 @@ def test_solution_metadata() -> None:
     mpc = TaskSpaceMPC(MPCConfig(horizon=8))
     sol = mpc.solve([0, 0, 1, 0, 0, 0], [[0.01 * k, 1.0] for k in range(1, 9)])
     assert sol.found and sol.status == "optimal" and sol.solve_time_s > 0
-    assert sol.active_u.shape == (8, 3) and sol.active_x.shape == (8, 6)
+    assert sol.status is SolveStatus.OPTIMAL and sol.iterations == 0 and sol.n_active == 0
     assert sol.dual_u.shape == (8, 3) and sol.dual_x.shape == (8, 6)
-    assert not sol.active_u.any() and not sol.dual_x.any()
+    assert not sol.dual_u.any() and not sol.dual_x.any()
     assert mpc.horizon == 8
-
-
-# -- remembered active sets -------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("tight", [False, True])
-def test_remembered_active_sets_never_change_the_result(
-    monkeypatch: pytest.MonkeyPatch, tight: bool
-) -> None:
-    """The active-set solver remembers, per guess, the set that guess ended on, which it tries
-    first next time. Random QPs sharing ``D``, warm started from a few recurring guesses (so
-    remembered ends are tried, taken and refused), each equal a cold solve by a solver without
-    memory; also when it remembers one guess only (forgetting at almost every solve)."""
-    from vinespray.mpc import active_set
-
-    if tight:
-        monkeypatch.setattr(active_set, "_REMEMBERED_GUESSES", 1)
-    tried = {"kept": 0, "refused": 0}
-    as_is = active_set.DualActiveSet._solve_as_is
-
-    def counted(self: Any, v_unc: np.ndarray, codes: tuple[int, ...]) -> Any:
-        res = as_is(self, v_unc, codes)
-        tried["kept" if res is not None else "refused"] += 1
-        return res
-
-    monkeypatch.setattr(active_set.DualActiveSet, "_solve_as_is", counted)
-    rng = np.random.default_rng(7)
-    n, m = 24, 20
-    s = rng.normal(size=(m, n))
-    a = rng.normal(size=(n, n))
-    d = s @ np.linalg.solve(a @ a.T + np.eye(n), s.T)  # S H^-1 S', positive definite: feasible
-    lo, hi = np.full(m, -1.0), np.full(m, 1.0)
-    lo[::7], hi[::7] = -INF, INF  # some free rows
-    rho = np.where(np.arange(m) % 3 == 0, 50.0, INF)  # some soft rows
-    centres = [rng.normal(scale=1.5, size=m) for _ in range(3)]
-    # The guesses: the optimal sets at the centres (each wrong for the other two), and none.
-    guesses = [active_set.DualActiveSet(d, lo, hi, rho).solve(c).codes or () for c in centres]
-    assert all(guesses) and len(set(guesses)) == 3
-    guesses.append(())
-    qp = active_set.DualActiveSet(d, lo, hi, rho)
-    for _ in range(2):
-        for centre in centres:
-            for guess in guesses:
-                for _ in range(2):  # (the second time, the guess's remembered end is this one's)
-                    v_unc = centre + rng.normal(scale=0.02, size=m)
-                    res = qp.solve(v_unc, guess)
-                    ref = active_set.DualActiveSet(d, lo, hi, rho).solve(v_unc)
-                    assert res.status is ref.status is active_set.SolveStatus.OPTIMAL
-                    np.testing.assert_allclose(res.v, ref.v, atol=1e-9, rtol=0)
-                    assert res.codes == ref.codes
-    assert tried["kept"] > 0 and tried["refused"] > 0
-    assert len(qp._ends) == 1 if tight else len(qp._ends) > 1
 
 
 def test_reset_forgets_everything_a_solve_depends_on() -> None:
@@ -618,9 +545,9 @@ def test_reset_forgets_everything_a_solve_depends_on() -> None:
     mpc = TaskSpaceMPC(cfg)
     first = closed_loop(mpc, 60, warm=True)
     assert sum(s.n_active > 0 for s in first) >= 10
-    assert mpc._axes[0].qp._ends
+    assert not all(ax.cold for ax in mpc._axes)
     mpc.reset()
-    assert all(ax.warm is None and not ax.qp._ends for ax in mpc._axes)
+    assert all(ax.cold for ax in mpc._axes)
     again = closed_loop(mpc, 60, warm=True)
     fresh = closed_loop(TaskSpaceMPC(cfg), 60, warm=True)
     for a, b, c in zip(first, again, fresh, strict=True):
@@ -638,21 +565,8 @@ def test_hard_multipliers_above_the_soft_penalty() -> None:
     x0, y_ref = random_problem(rng, 20, cfg.dt, "edge")
     sol = assert_matches_reference(cfg, x0, y_ref, soft=True)
     assert np.abs(sol.dual_u).max() > cfg.state_penalty
-    assert np.any(np.abs(sol.active_x) == 1)
-
-
-def test_a_wrongly_saturated_guess_is_not_taken_as_optimal() -> None:
-    """A soft row guessed saturated (multiplier at its penalty) but inside its bounds at that
-    guess is a violated condition: the solve must leave it (found by review: a fast path that
-    only checked the rows' bounds returned such a point as optimal)."""
-    from vinespray.mpc import active_set
-
-    d, lo, hi, rho = np.array([[1.0]]), np.array([0.0]), np.array([INF]), np.array([1.0])
-    qp = active_set.DualActiveSet(d, lo, hi, rho)
-    res = qp.solve(np.array([0.5]), (), np.array([0], dtype=np.intp), np.array([1], dtype=np.intp))
-    assert res.status is active_set.SolveStatus.OPTIMAL
-    np.testing.assert_allclose(res.v, [0.5])  # unconstrained optimum, inside: nothing active
-    assert res.saturated.size == 0 and res.active.size == 0
+    held = np.abs(sol.dual_x)
+    assert np.any((held > 1e-6) & (held < cfg.state_penalty - 1e-6))  # active, not softened
 
 
 @pytest.mark.parametrize("state_penalty", [1e2, 1e3])

@@ -4,10 +4,9 @@
 inputs ``u`` (N, 3), states ``x`` (N+1, 6) and outputs ``y`` (N, 2).
 """
 
-from vinespray.mpc.active_set import SolveStatus
 from vinespray.mpc.config import FIGURE5_WEIGHT_SETS, INPUT_NAMES, STATE_NAMES, MPCConfig
 from vinespray.mpc.model import criterion, rollout_channels, system_matrices
-from vinespray.mpc.solver import MPCInputError, Solution, TaskSpaceMPC
+from vinespray.mpc.solver import MPCInputError, Solution, SolveStatus, TaskSpaceMPC
 
 __all__ = [
     "FIGURE5_WEIGHT_SETS",
