@@ -103,7 +103,7 @@ class Solution:
     slack_max: float
     _y_ref: FloatArray
     _weights: tuple[float, float, FloatArray]  # W_y, w_pAx^2, w_u^2 (3,)
-    _lams: tuple[tuple[_Axis, FloatArray | None], ...]  # per axis, DAQP's multipliers
+    _lams: tuple[tuple[_Axis, FloatArray], ...]  # DAQP's multipliers of the axes it solved
 
     @property
     def found(self) -> bool:
@@ -125,8 +125,6 @@ class Solution:
         n = self.u.shape[0]
         dual_u, dual_x = np.zeros((n, 3)), np.zeros((n, 6))
         for ax, lam in self._lams:
-            if lam is None:
-                continue
             # DAQP's lam is the derivative of the optimal cost with respect to -bound.
             xs, us, ys = _layout(n)
             flat = np.zeros(ys.stop)
@@ -242,18 +240,22 @@ class _Axis:
         p, v = rollout_channels(theta[:nc], theta[nc : 2 * nc], a.reshape(nc, -1), self.dt)
         return np.concatenate((a, p.reshape(-1), v.reshape(-1)))
 
-    def solve(self, theta_all: FloatArray) -> tuple[int, int, FloatArray, FloatArray | None]:
-        """DAQP's exit flag, its iterations, the rows (3 nc N,) and DAQP's multipliers
-        (n_u + m,) for ``theta_all = [x0, y_ref.ravel()]``: the unconstrained optimum if it
-        violates no bound (exit flag 1, multipliers ``None``), else DAQP's solve."""
+    def unconstrained(self, theta_all: FloatArray) -> FloatArray:
+        """The rows (3 nc N,) at the unconstrained optimum for ``theta_all = [x0,
+        y_ref.ravel()]``."""
         theta = theta_all[self.theta_cols]
         if self.dense:
-            rows = self.gain @ theta
-        else:
-            rows = self._rows(self.gain_u @ theta, theta)
-        if _max(np.maximum(self.lo - rows, rows - self.hi)) <= self.tol:
-            self.cold = True  # the empty set was optimal: the next guess
-            return 1, 0, rows, None
+            return self.gain @ theta
+        return self._rows(self.gain_u @ theta, theta)
+
+    def violation(self, rows: FloatArray) -> float:
+        """How far the rows are outside their bounds (<= 0 inside)."""
+        return float(_max(np.maximum(self.lo - rows, rows - self.hi)))
+
+    def solve(self, theta_all: FloatArray) -> tuple[int, int, FloatArray, FloatArray]:
+        """DAQP's exit flag, its iterations, the rows (3 nc N,) and DAQP's multipliers
+        (n_u + m,) for ``theta_all = [x0, y_ref.ravel()]``."""
+        theta = theta_all[self.theta_cols]
         c = self.a_theta @ theta
         n_u = self.n_u
         np.subtract(self.x_hi, c, out=self.upper[n_u:])
@@ -362,6 +364,22 @@ class TaskSpaceMPC:
         self.cfg = cfg if cfg is not None else MPCConfig()
         self.tol = tol
         self._axes = tuple(_Axis(self.cfg, channels, tol) for channels in _AXES)
+        # Short horizons: out[6:] (x(1..N), u, y) at the unconstrained optimum = gain @ theta.
+        self._gain: FloatArray | None = None
+        n = self.cfg.horizon
+        xs, _, ys = _layout(n)
+        if all(ax.dense for ax in self._axes):
+            gain = np.zeros((ys.stop, 6 + 2 * n))
+            for ax in self._axes:
+                gain[np.ix_(ax.gather, ax.theta_cols)] = ax.gain
+            p_rows = np.arange(6, xs.stop, 6)  # p_Bx(k), k = 1..N
+            gain[ys.start : ys.stop : 2] = gain[p_rows] + gain[p_rows + 1]
+            gain[ys.start + 1 : ys.stop : 2] = gain[p_rows + 2]
+            self._gain = gain[6:]
+            lo, hi = np.full(ys.stop, -math.inf), np.full(ys.stop, math.inf)
+            for ax in self._axes:
+                lo[ax.gather], hi[ax.gather] = ax.lo, ax.hi
+            self._lo, self._hi = lo[6:], hi[6:]
         self._weights = (
             self.cfg.w_track,
             self.cfg.w_arm_offset**2,
@@ -397,25 +415,43 @@ class TaskSpaceMPC:
         status = SolveStatus.OPTIMAL
         iterations = 0
         slack_max = 0.0
-        lams = []
-        for ax in self._axes:
+        lams: list[tuple[_Axis, FloatArray]] = []
+        axes = self._axes
+        if self._gain is not None:  # the whole unconstrained solution, one mat-vec
+            z = out[6:]
+            np.dot(self._gain, theta, out=z)
+            viol = np.maximum(self._lo - z, z - self._hi)
+            if _max(viol) <= self.tol:
+                violated: list[bool] = [False] * len(axes)
+            else:
+                violated = [_max(viol[ax.gather - 6]) > self.tol for ax in axes]
+        else:
+            violated = []
+            for ax in axes:
+                rows = ax.unconstrained(theta)
+                out[ax.gather] = rows
+                violated.append(ax.violation(rows) > self.tol)
+        for ax, bad in zip(axes, violated, strict=True):
+            if not bad:
+                ax.cold = True  # the empty active set was optimal: the next guess
+                continue
             if not warm_start:
                 ax.cold = True
             exitflag, iters, rows, lam = ax.solve(theta)
             out[ax.gather] = rows
             lams.append((ax, lam))
             iterations += iters
-            if lam is not None:  # DAQP solved it: a state bound may be softened
-                viol = _max(np.maximum(ax.lo - rows, rows - ax.hi))
-                if viol > self.tol:
-                    slack_max = max(slack_max, float(viol))
+            viol_ax = ax.violation(rows)  # > 0: a state bound softened
+            if viol_ax > self.tol:
+                slack_max = max(slack_max, viol_ax)
             if _EXIT.get(exitflag) is not SolveStatus.OPTIMAL:
                 status = _EXIT.get(exitflag, SolveStatus.NUMERICAL)
                 ax.cold = True  # do not warm start from a failed solve
-        x = out[xs].reshape(n + 1, 6)
-        y = out[ys].reshape(n, 2)
-        np.add(x[1:, 0], x[1:, 1], out=y[:, 0])
-        y[:, 1] = x[1:, 2]
+        if lams or self._gain is None:
+            x = out[xs].reshape(n + 1, 6)
+            y = out[ys].reshape(n, 2)
+            np.add(x[1:, 0], x[1:, 1], out=y[:, 0])
+            y[:, 1] = x[1:, 2]
         out.setflags(write=False)  # the solution's arrays are read-only views of out
         x, y = out[xs].reshape(n + 1, 6), out[ys].reshape(n, 2)
         sol = Solution(
