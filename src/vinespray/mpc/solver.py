@@ -193,8 +193,9 @@ class _Axis:
         # Small horizons: rows from matrices (one mat-vec each); long ones: by integration.
         self.dense = 3 * n_u * s_theta.shape[1] <= _DENSE_GAIN_MAX_ENTRIES
         self.gain_u = gain_u
-        self.gain = np.vstack((gain_u, s_u @ gain_u + s_theta))  # rows, unconstrained
-        self.s_u, self.s_theta = s_u, s_theta
+        if self.dense:
+            self.gain = np.vstack((gain_u, s_u @ gain_u + s_theta))  # rows, unconstrained
+            self.s_u, self.s_theta = s_u, s_theta
         self.dt = dt
         lo = np.array([*cfg.u_min, *cfg.x_min])
         hi = np.array([*cfg.u_max, *cfg.x_max])
@@ -205,6 +206,7 @@ class _Axis:
         # DAQP: U in [u_min, u_max]; bounded state rows (p_Bx is free) in their bounds.
         self.rows = np.flatnonzero(np.isfinite(self.lo[n_u:]) | np.isfinite(self.hi[n_u:]))
         self.a_theta = s_theta[self.rows]
+        self.s_rows = s_u[self.rows]  # DAQP's constraint matrix
         self.upper = np.minimum(self.hi[np.r_[:n_u, n_u + self.rows]], _DAQP_INF)
         self.lower = np.maximum(self.lo[np.r_[:n_u, n_u + self.rows]], -_DAQP_INF)
         self.x_hi, self.x_lo = self.upper[n_u:].copy(), self.lower[n_u:].copy()
@@ -214,7 +216,7 @@ class _Axis:
         self.slack: daqp.Model | None = None  # built on first need, see _solve_slack
         self.model = daqp.Model()
         exitflag, _ = self.model.setup(
-            self.h, np.zeros(n_u), s_u[self.rows], self.upper, self.lower, self.sense
+            self.h, np.zeros(n_u), self.s_rows, self.upper, self.lower, self.sense
         )
         if exitflag < 0:
             raise SolverError(f"DAQP set-up of the MPC failed (exit flag {exitflag})")
@@ -302,7 +304,7 @@ class _Axis:
         if self.slack is None:
             h = np.zeros((n_u + m, n_u + m))
             h[:n_u, :n_u] = self.h
-            s_rows = self.s_u[self.rows]
+            s_rows = self.s_rows
             a = np.block([[s_rows, -np.eye(m)], [s_rows, np.eye(m)]])
             self.slack = daqp.Model()
             sense = np.zeros(upper.size, dtype=np.int32)
