@@ -370,6 +370,14 @@ def test_unbounded_config_is_the_least_squares_solution() -> None:
     assert sol.n_active == 0
 
 
+def test_input_bounds_only() -> None:
+    """No state bound at all: DAQP sees the inputs' simple bounds only."""
+    cfg = MPCConfig(horizon=10, x_min=(-INF,) * 6, x_max=(INF,) * 6)
+    x0 = np.zeros(6)
+    sol = assert_matches_reference(cfg, x0, np.tile([5.0, 3.0], (10, 1)), soft=False)
+    assert sol.n_active >= 10 and np.abs(sol.u).max() == pytest.approx(1.5)
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_measured_state_outside_bounds_is_softened(seed: int) -> None:
     """x0 beyond the arm offset, height and velocity bounds: still a solution, equal to the

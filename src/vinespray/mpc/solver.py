@@ -14,8 +14,8 @@ own accelerations ``U`` (condensed: the states are linear in ``U`` and ``theta =
     s.t. u_min <= U <= u_max,  x_min - S_theta theta <= S_u U <= x_max - S_theta theta
 
 ``H``, ``F``, ``S_u`` and ``S_theta`` are built once per configuration and set up in a
-``daqp.Model`` (one per axis); a solve updates only the linear term and the state rows' bounds.
-DAQP keeps its active set between solves (the warm start: a receding horizon's active set
+``daqp.Model`` (one per axis); a solve updates only the linear term and the state rows' bounds,
+and starts from the previous solve's active set shifted one step (a receding horizon's active set
 changes little from one step to the next).
 
 Soft state bounds, exactly: the hard-bounded QP's solution is the L1-penalised one when its
@@ -24,8 +24,7 @@ cannot hold (e.g. a measured state outside them), the axis is solved again with 
 variables at a linear cost (a second model, built on first need). DAQP's own soft constraints
 are not used: their penalty is quadratic, and with a tiny quadratic weight they returned wrong
 "optimal" solutions here (daqp 0.11, penalties of 1e3), as did its implicit warm start after a
-softened solve; the warm start is therefore given explicitly (the previous active set shifted
-one step).
+softened solve, so the warm start is given explicitly.
 
 Unconstrained fast path: each axis first computes its unconstrained optimum (one mat-vec of a
 gain); if that violates no bound it is the answer and DAQP is not called (most solves in the
@@ -61,6 +60,7 @@ _ACTIVE, _LOWER = 1, 2  # DAQP constraint sense bits: in the active set, on its 
 _DAQP_INF = 1e30  # what DAQP takes for an infinite bound
 _DENSE_GAIN_MAX_ENTRIES = 150_000  # above this, an axis' states by integration (long horizons)
 _max = np.maximum.reduce  # an array's largest value (ndarray.max without its Python wrapper)
+_min = np.minimum.reduce
 
 
 class SolveStatus(enum.StrEnum):
@@ -72,8 +72,9 @@ class SolveStatus(enum.StrEnum):
     NUMERICAL = "numerical_error"
 
 
+# DAQP's exit flags (2: optimal with a soft slack); the rest (cycling, ...) are numerical.
 _EXIT = {1: SolveStatus.OPTIMAL, 2: SolveStatus.OPTIMAL, -1: SolveStatus.INFEASIBLE}
-_EXIT[-4] = SolveStatus.MAX_ITER  # DAQP's exit flags; the rest (cycling, ...) are numerical
+_EXIT |= {-4: SolveStatus.MAX_ITER}
 
 
 class MPCInputError(VinesprayError, ValueError):
@@ -188,14 +189,15 @@ class _Axis:
             if c == 1:  # the arm offset
                 hess += cfg.w_arm_offset**2 * (s_u[blk].T @ s_u[blk])
                 lin += cfg.w_arm_offset**2 * (s_u[blk].T @ s_theta[blk])
-        self.f_theta = 2.0 * lin  # (n_u, n_theta)
+        self.fc_theta = np.vstack((2.0 * lin, s_theta))  # [F; S_theta] (3 n_u, n_theta)
         gain_u = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(hess), lin)  # U unconstrained
         # Small horizons: rows from matrices (one mat-vec each); long ones: by integration.
         self.dense = 3 * n_u * s_theta.shape[1] <= _DENSE_GAIN_MAX_ENTRIES
         self.gain_u = gain_u
+        self.s_theta = s_theta
         if self.dense:
             self.gain = np.vstack((gain_u, s_u @ gain_u + s_theta))  # rows, unconstrained
-            self.s_u, self.s_theta = s_u, s_theta
+            self.s_u = s_u
         self.dt = dt
         lo = np.array([*cfg.u_min, *cfg.x_min])
         hi = np.array([*cfg.u_max, *cfg.x_max])
@@ -205,7 +207,9 @@ class _Axis:
         self.tol = tol
         # DAQP: U in [u_min, u_max]; bounded state rows (p_Bx is free) in their bounds.
         self.rows = np.flatnonzero(np.isfinite(self.lo[n_u:]) | np.isfinite(self.hi[n_u:]))
-        self.a_theta = s_theta[self.rows]
+        r = self.rows
+        contiguous = r.size > 0 and r[-1] - r[0] + 1 == r.size
+        self.row_sel = slice(int(r[0]), int(r[-1]) + 1) if contiguous else r
         self.s_rows = s_u[self.rows]  # DAQP's constraint matrix
         self.upper = np.minimum(self.hi[np.r_[:n_u, n_u + self.rows]], _DAQP_INF)
         self.lower = np.maximum(self.lo[np.r_[:n_u, n_u + self.rows]], -_DAQP_INF)
@@ -223,9 +227,7 @@ class _Axis:
         self.model.settings = {"primal_tol": tol, "iter_limit": cfg.max_iter}
         self.cold = True  # the next DAQP solve starts from an empty active set
         self.guess = self.sense  # else from this sense (active set), see _shifted
-        step = np.arange(self.sense.size) % n_steps  # of each DAQP row (whole blocks of N)
-        self.later = np.flatnonzero(step > 0)  # rows with a row one step earlier (at later - 1)
-        self.last = np.flatnonzero(step == n_steps - 1)
+        self.last = np.arange(n_steps - 1, self.sense.size, n_steps)  # each block's last step
         self.channels = channels
         ref_col = 1 if channels == (2,) else 0  # this axis' column of y_ref
         # Columns of theta_all = [x0 (6), y_ref.ravel() (2N)] making this axis' theta.
@@ -233,11 +235,13 @@ class _Axis:
             [list(channels), [3 + c for c in channels], 6 + ref_col + 2 * np.arange(n_steps)]
         ).astype(np.intp)
         self.gather = _axis_gather(channels, n_steps)  # its rows in the flat solution
+        self.gather_z = self.gather - 6  # ... in its part after x(0)
 
-    def _rows(self, a: FloatArray, theta: FloatArray) -> FloatArray:
-        """The rows (3 nc N,) for accelerations ``a`` (nc N,)."""
+    def _rows(self, a: FloatArray, theta: FloatArray, c_all: FloatArray) -> FloatArray:
+        """The rows (3 nc N,) for accelerations ``a`` (nc N,); ``c_all = S_theta theta``
+        (used on short horizons)."""
         if self.dense:
-            return np.concatenate((a, self.s_u @ a + self.s_theta @ theta))
+            return np.concatenate((a, self.s_u @ a + c_all))
         nc = len(self.channels)
         p, v = rollout_channels(theta[:nc], theta[nc : 2 * nc], a.reshape(nc, -1), self.dt)
         return np.concatenate((a, p.reshape(-1), v.reshape(-1)))
@@ -248,21 +252,22 @@ class _Axis:
         theta = theta_all[self.theta_cols]
         if self.dense:
             return self.gain @ theta
-        return self._rows(self.gain_u @ theta, theta)
+        return self._rows(self.gain_u @ theta, theta, self.s_theta @ theta)
 
     def violation(self, rows: FloatArray) -> float:
         """How far the rows are outside their bounds (<= 0 inside)."""
         return float(_max(np.maximum(self.lo - rows, rows - self.hi)))
 
-    def solve(self, theta_all: FloatArray) -> tuple[int, int, FloatArray, FloatArray]:
-        """DAQP's exit flag, its iterations, the rows (3 nc N,) and DAQP's multipliers
-        (n_u + m,) for ``theta_all = [x0, y_ref.ravel()]``."""
+    def solve(self, theta_all: FloatArray) -> tuple[int, int, FloatArray, FloatArray, bool]:
+        """DAQP's exit flag, its iterations, the rows (3 nc N,), DAQP's multipliers (n_u + m,)
+        and whether state bounds were softened, for ``theta_all = [x0, y_ref.ravel()]``."""
         theta = theta_all[self.theta_cols]
-        c = self.a_theta @ theta
         n_u = self.n_u
+        fc = self.fc_theta @ theta  # [F theta, S_theta theta]
+        f, c_all = fc[:n_u], fc[n_u:]
+        c = c_all[self.row_sel]
         np.subtract(self.x_hi, c, out=self.upper[n_u:])
         np.subtract(self.x_lo, c, out=self.lower[n_u:])
-        f = self.f_theta @ theta
         warm = not self.cold
         self.model.update(
             f=f, bupper=self.upper, blower=self.lower, sense=self.guess if warm else self.sense
@@ -274,17 +279,17 @@ class _Axis:
             a, _, exitflag, info = self.model.solve()
             iterations += int(info["iterations"])
         lam = info["lam"]
-        soft = math.isfinite(self.penalty)
-        if soft and (exitflag < 0 or _max(np.abs(lam[self.n_u :]), initial=0.0) > self.penalty):
+        lam_x = lam[n_u:]
+        price = max(_max(lam_x), -_min(lam_x)) if lam_x.size else 0.0  # of a state bound
+        if self.penalty < math.inf and (exitflag < 0 or price > self.penalty):
             # the hard bounds cannot hold, or at a price above the penalty: soften them
             exitflag, more, a, lam = self._solve_slack(f, c)
-            iterations += more
             self.cold = True
-            return exitflag, iterations, self._rows(a, theta), lam
+            return exitflag, iterations + more, self._rows(a, theta, c_all), lam, True
         self.cold = exitflag < 0
         if not self.cold:
             self.guess = self._shifted(lam)
-        return exitflag, iterations, self._rows(a, theta), lam
+        return exitflag, iterations, self._rows(a, theta, c_all), lam, False
 
     def _solve_slack(self, f: FloatArray, c: FloatArray) -> tuple[int, int, FloatArray, FloatArray]:
         """The L1-softened QP with explicit slacks ``s`` (m,) >= 0, one per bounded state row,
@@ -321,13 +326,10 @@ class _Axis:
         """The next solve's guess (a DAQP sense array): the bounds active now (multiplier
         nonzero), one step earlier; a bound active at the last step also stays there (a bound
         held to the horizon's end moves with it). A wrong guess only costs iterations."""
-        active = lam != 0.0
-        lower = lam < 0.0
-        guess = self.sense.copy()
-        src = self.later[active[self.later]]
-        guess[src - 1] |= _ACTIVE | _LOWER * lower[src]
-        end = self.last[active[self.last]]
-        guess[end] |= _ACTIVE | _LOWER * lower[end]
+        bits = _ACTIVE * (lam != 0.0) + _LOWER * (lam < 0.0)
+        guess = np.empty_like(self.sense)
+        guess[:-1] = bits[1:]  # (the rows are whole blocks of N steps, in step order)
+        guess[self.last] = bits[self.last]  # (the next block's step 0 does not move here)
         return guess
 
 
@@ -426,7 +428,7 @@ class TaskSpaceMPC:
             if _max(viol) <= self.tol:
                 violated: list[bool] = [False] * len(axes)
             else:
-                violated = [_max(viol[ax.gather - 6]) > self.tol for ax in axes]
+                violated = [_max(viol[ax.gather_z]) > self.tol for ax in axes]
         else:
             violated = []
             for ax in axes:
@@ -439,12 +441,11 @@ class TaskSpaceMPC:
                 continue
             if not warm_start:
                 ax.cold = True
-            exitflag, iters, rows, lam = ax.solve(theta)
+            exitflag, iters, rows, lam, softened = ax.solve(theta)
             out[ax.gather] = rows
             lams.append((ax, lam))
             iterations += iters
-            viol_ax = ax.violation(rows)  # > 0: a state bound softened
-            if viol_ax > self.tol:
+            if softened and (viol_ax := ax.violation(rows)) > self.tol:
                 slack_max = max(slack_max, viol_ax)
             if _EXIT.get(exitflag) is not SolveStatus.OPTIMAL:
                 status = _EXIT.get(exitflag, SolveStatus.NUMERICAL)
