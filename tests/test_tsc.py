@@ -13,15 +13,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vinespray.control import (
-    SATURATED,
-    TRACKED,
     PositionLimit,
     PostureTask,
     SprayTask,
     TaskSpaceConfig,
     TaskSpaceController,
+    TaskStatus,
     VelocityLimit,
 )
+from vinespray.control.limits import combine
 from vinespray.errors import ConfigError, SolverError
 from vinespray.robot import Q_PREFERRED, Gen3Sprayer
 
@@ -34,6 +34,9 @@ def arm() -> Gen3Sprayer:
 @pytest.fixture(scope="module")
 def tsc(arm) -> TaskSpaceController:
     return TaskSpaceController(arm)
+
+
+TRACKED, SATURATED = TaskStatus.TRACKED, TaskStatus.SATURATED
 
 
 def reference_qp(jac, v, d, lb, ub, w_p):
@@ -64,12 +67,12 @@ def test_solution_matches_independent_solver(arm, tsc):
     seen = {TRACKED: 0, SATURATED: 0, "tracked with active bounds": 0}
     for _ in range(120):
         q, v, d = random_problem(rng, arm)
-        qdot = tsc.solve(q, v, d)
-        info = tsc.info
+        res = tsc.solve(q, v, d)
+        qdot = res.qdot
         jac = arm.task_jacobian(q)
-        lb, ub = (b.copy() for b in tsc.bounds(q))
-        kind, want = reference_qp(jac, v * info.task_scale, d, lb, ub, tsc.config.w_p)
-        assert info.status == kind
+        lb, ub = tsc.bounds(q)
+        kind, want = reference_qp(jac, v * res.task_scale, d, lb, ub, tsc.config.w_p)
+        assert res.status is kind
         np.testing.assert_allclose(qdot, want, atol=2e-6)
         seen[kind] += 1
         active = np.isclose(qdot, lb, atol=1e-12) | np.isclose(qdot, ub, atol=1e-12)
@@ -79,24 +82,26 @@ def test_solution_matches_independent_solver(arm, tsc):
     assert min(seen.values()) >= 10, seen
 
 
-def test_clarabel_solver_agrees_with_active_set(arm, tsc):
+def test_clarabel_solver_agrees_with_daqp(arm, tsc):
     ref = TaskSpaceController(arm, TaskSpaceConfig(solver="clarabel"))
     rng = np.random.default_rng(8)
     for _ in range(30):
         q, v, d = random_problem(rng, arm)
-        np.testing.assert_allclose(ref.solve(q, v, d), tsc.solve(q, v, d), atol=1e-6)
-        assert ref.info.status == tsc.info.status
+        want, got = ref.solve(q, v, d), tsc.solve(q, v, d)
+        np.testing.assert_allclose(want.qdot, got.qdot, atol=1e-6)
+        assert want.status is got.status
 
 
 def test_feasible_task_is_tracked_exactly(arm, tsc):
     rng = np.random.default_rng(9)
     for _ in range(100):
         q, _, d = random_problem(rng, arm)
-        lb, ub = (b.copy() for b in tsc.bounds(q))
+        lb, ub = tsc.bounds(q)
         jac = arm.task_jacobian(q)
         v = jac @ rng.uniform(0.9 * lb, 0.9 * ub)  # reachable within the bounds by construction
-        qdot = tsc.solve(q, v, 3.0 * d)  # a large posture pull activates bounds
-        assert tsc.info.status == TRACKED and tsc.info.task_scale == 1.0
+        res = tsc.solve(q, v, 3.0 * d)  # a large posture pull activates bounds
+        assert res.status is TRACKED and res.task_scale == 1.0
+        qdot = res.qdot
         assert np.abs(jac @ qdot - v).max() <= 1e-9
         assert np.all(qdot >= lb) and np.all(qdot <= ub)
 
@@ -108,7 +113,7 @@ def test_feasible_task_is_tracked_exactly(arm, tsc):
     d=st.lists(st.floats(-50.0, 50.0), min_size=7, max_size=7),
 )
 def test_bounds_always_hold(arm, tsc, q, v, d):
-    qdot = tsc.solve(q, v, d)
+    qdot = tsc.solve(q, v, d).qdot
     lb, ub = tsc.bounds(q)
     assert np.all(lb <= ub)
     assert np.all(qdot >= lb) and np.all(qdot <= ub)
@@ -119,34 +124,17 @@ def test_position_bounds_formula(arm):
     q = Q_PREFERRED.copy()
     q[1] = 2.24 - 0.055  # 5 mm of margin left before joint 2's margin
     limit = PositionLimit(arm.q_min, arm.q_max, margin=0.05)
-    box = limit.bounds(q, 0.01)
-    assert box[1, 1] == pytest.approx(0.005 / 0.01)
-    np.testing.assert_allclose(box[0], (arm.q_min + 0.05 - q) / 0.01)
+    lower, upper = limit.bounds(q, 0.01)
+    assert upper[1] == pytest.approx(0.005 / 0.01)
+    np.testing.assert_allclose(lower, (arm.q_min + 0.05 - q) / 0.01)
     velocity = VelocityLimit(arm.qdot_max, fraction=0.5)
-    np.testing.assert_allclose(velocity.clip(box.copy())[1, 1], 0.5)  # position wins
-    np.testing.assert_allclose(velocity.clip(box.copy())[1, 0], 0.5 * arm.qdot_max[0])
-
-
-@given(
-    st.lists(
-        st.floats(-4.0, 4.0) | st.sampled_from([-2.19, 2.19, -2.5, 2.5]), min_size=7, max_size=7
-    ),
-    st.sampled_from([0.001, 0.01, 0.1]),
-)
-@settings(max_examples=200, deadline=None)
-def test_cached_bounds_equal_the_array_bounds(q, dt):
-    from vinespray.control.limits import BoundsCache, combine
-
-    arm_ = Gen3Sprayer()
-    position = PositionLimit(arm_.q_min, arm_.q_max, margin=0.05)
-    velocity = VelocityLimit(arm_.qdot_max, fraction=0.8)
-    box = combine(position, velocity, np.array(q), dt, np.empty((2, 7)))
-    cache = BoundsCache(position, velocity)
-    cache.bounds(np.zeros(7), [0.0] * 7, 0.5)  # a period of its own first: the cache follows dt
-    lower, upper = cache.bounds(np.array(q), q, dt)
-    np.testing.assert_allclose(lower, box[0], rtol=1e-15, atol=1e-12)
-    np.testing.assert_allclose(upper, box[1], rtol=1e-15, atol=1e-12)
-    assert all(lo <= hi for lo, hi in zip(lower, upper, strict=True))
+    lower, upper = combine(limit, velocity, q, 0.01)
+    np.testing.assert_allclose(upper[1], 0.5)  # position wins
+    np.testing.assert_allclose(upper[0], 0.5 * arm.qdot_max[0])
+    inside = q.copy()
+    inside[1] = 2.24 - 0.01  # inside the margin: driven back out at no more than the speed limit
+    lower, upper = combine(limit, velocity, inside, 0.01)
+    assert lower[1] == upper[1] == -0.5 * arm.qdot_max[1]
 
 
 def test_joint_never_runs_into_its_limit(arm):
@@ -159,7 +147,7 @@ def test_joint_never_runs_into_its_limit(arm):
     q = Q_PREFERRED.copy()
     closest = math.inf
     for _ in range(1300):
-        qdot = tsc.solve(q, [0.0, 0.0, 0.0, 1.0], np.zeros(7))
+        qdot = tsc.solve(q, [0.0, 0.0, 0.0, 1.0], np.zeros(7)).qdot
         q = q + qdot * cfg.dt
         assert np.all(q >= lowest - 1e-12) and np.all(q <= highest + 1e-12)
         closest = min(closest, float(np.min(np.minimum(q - lowest, highest - q))))
@@ -227,8 +215,9 @@ def test_posture_converges_in_the_null_space(arm):
     q = q0.copy()
     dt = 0.005
     for _ in range(1200):
-        qdot = tsc.solve(q, np.zeros(4), tsc.posture_task.velocity(q))
-        assert tsc.info.status == TRACKED
+        res = tsc.solve(q, np.zeros(4), tsc.posture_task.velocity(q))
+        assert res.status is TRACKED
+        qdot = res.qdot
         np.testing.assert_allclose(arm.task_jacobian(q) @ qdot, 0.0, atol=1e-9)
         q = q + qdot * dt
     assert np.linalg.norm(q - Q_PREFERRED) < 0.02
@@ -243,17 +232,18 @@ def test_task_is_scaled_down_near_a_singularity(arm):
     previous = math.inf
     for eps in (0.05, 0.02, 1e-2, 1e-3, 1e-4, 1e-6, 0.0):
         q = np.full(7, eps)
-        qdot = tsc.solve(q, v, np.zeros(7))
+        res = tsc.solve(q, v, np.zeros(7))
+        qdot = res.qdot
         assert np.all(np.isfinite(qdot))
-        assert tsc.info.task_scale < 1.0
-        assert tsc.info.manipulability < tsc.config.manipulability_min
+        assert res.task_scale < 1.0
+        assert res.manipulability < tsc.config.manipulability_min
         speed = np.abs(qdot).max()
         assert speed < 0.6 * arm.qdot_max.min()  # moderate joint speeds ...
         assert speed <= previous  # ... that fade out towards the singularity
         previous = speed
         if eps >= 0.02:
             # without the scaling the same request drives joints to their speed limits
-            assert np.abs(raw.solve(q, v, np.zeros(7))).max() >= arm.qdot_max.min()
+            assert np.abs(raw.solve(q, v, np.zeros(7)).qdot).max() >= arm.qdot_max.min()
     assert previous < 1e-9  # at the singularity itself the scaled task is zero
 
 
@@ -301,7 +291,7 @@ def test_config_is_validated():
     assert (defaults.k_y, defaults.k_roll, defaults.k_posture) == (0.9, 0.1, 1.5)
 
 
-@pytest.mark.parametrize("solver", ["active_set", "clarabel"])
+@pytest.mark.parametrize("solver", ["daqp", "clarabel"])
 def test_every_result_owns_its_joint_velocities(arm, solver):
     tsc = TaskSpaceController(arm, TaskSpaceConfig(solver=solver))
     q = Q_PREFERRED.copy()

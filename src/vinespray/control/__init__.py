@@ -7,30 +7,28 @@ space, joint velocity and position limits); ``track(q, v_x, v_z)`` adds the P-co
 from vinespray.control.config import TaskSpaceConfig
 from vinespray.control.limits import PositionLimit, VelocityLimit
 from vinespray.control.solvers import (
-    SATURATED,
     SOLVERS,
-    TRACKED,
-    ActiveSetSolver,
     ClarabelSolver,
-    SolveInfo,
+    DaqpSolver,
+    QPSolution,
+    TaskStatus,
     make_solver,
 )
 from vinespray.control.tasks import PostureTask, SprayTask
 from vinespray.control.tsc import TaskSpaceController, TaskSpaceResult
 
 __all__ = [
-    "SATURATED",
     "SOLVERS",
-    "TRACKED",
-    "ActiveSetSolver",
     "ClarabelSolver",
+    "DaqpSolver",
     "PositionLimit",
     "PostureTask",
-    "SolveInfo",
+    "QPSolution",
     "SprayTask",
     "TaskSpaceConfig",
     "TaskSpaceController",
     "TaskSpaceResult",
+    "TaskStatus",
     "VelocityLimit",
     "make_solver",
 ]

@@ -8,7 +8,7 @@ from typing import Literal
 
 from vinespray.schema import require
 
-SolverName = Literal["active_set", "clarabel"]
+SolverName = Literal["daqp", "clarabel"]
 
 
 def _positive(value: float) -> bool:
@@ -32,8 +32,8 @@ class TaskSpaceConfig:
     position_margin: float = 0.05  # [rad] joints stop this far inside their ranges
     velocity_fraction: float = 1.0  # [-] fraction of the joint speed limits the QP may use
     manipulability_min: float = 0.2  # [-] below this sqrt(det(J J^T)) the task is scaled down
-    solver: SolverName = "active_set"
-    max_iterations: int = 50  # active-set changes before giving up on exact tracking
+    solver: SolverName = "daqp"  # QP library; "clarabel" is a slow reference
+    max_iterations: int = 50  # active-set iterations per QP (DAQP's iter_limit)
     q_d: tuple[float, ...] | None = None  # [rad] preferred pose (7,); None: the robot's q_d
 
     def __post_init__(self) -> None:
@@ -59,10 +59,10 @@ class TaskSpaceConfig:
             "expected a non-negative number (0 disables task scaling)",
         )
         require(
-            self.solver in ("active_set", "clarabel"),
+            self.solver in ("daqp", "clarabel"),
             "solver",
             self.solver,
-            "expected 'active_set' or 'clarabel'",
+            "expected 'daqp' or 'clarabel'",
         )
         require(self.max_iterations >= 1, "max_iterations", self.max_iterations, "expected >= 1")
         if self.q_d is not None:
