@@ -1,19 +1,31 @@
-"""Speed of the task-space QP (eq. 18) and of the task Jacobian, with baselines side by side.
+"""Speed of the task-space QP (eq. 18), beside the previous code and independent solvers.
 
-The inputs are a realistic sequence: the controller's own closed loop (kinematic integration at
-the control period) sweeping the spray frame up and down the canopy plane in a lawnmower pattern
-(v_z = +-0.3 m/s between 0.5 and 1.5 m above the ground, the arm's x velocity alternating) while
-the y and roll P-controllers and the posture task act. Every recorded (q, v_d, qdot_d) is then
-solved again, timed call by call, by
+Inputs (the same for every solver):
 
-* ``TaskSpaceController.solve`` (default "active_set" solver: kinematics + bounds + QP),
-* the same QP stated independently with cvxpy (parameters, compiled once) and Clarabel, and
-* the controller with its "clarabel" reference solver (Clarabel called directly),
+* *closed-loop steps*: the controller's own closed loop (kinematic integration at the control
+  period) sweeping the spray frame up and down the canopy plane in a lawnmower pattern
+  (v_z = +-0.3 m/s between 0.5 and 1.5 m above the ground, the arm's x velocity alternating)
+  while the y and roll P-controllers and the posture task act;
+* *random hard inputs*: random poses, task and posture velocities, so that bounds are active and
+  many tasks cannot be tracked (the eq. 18 fallback).
 
-and the median, p99 and max per call are printed with the ratio to the default solver. The paper
-reports 0.201 ms mean for its task-space QP (BPMPD, Intel i7-10710U).
+Each (q, v_d, qdot_d) is solved by ``TaskSpaceController.solve`` (kinematics + bounds + QP),
+timed call by call (best of ``--repeat``). The code under test runs in a subprocess with this
+tree's ``src``; with ``--baseline-src DIR`` the same inputs are also solved, in a subprocess, by
+the ``vinespray`` found in ``DIR/src`` (the previous code), in ``--rounds`` alternating rounds so
+that both see the same machine load (a call's time is its best over the rounds). The table prints
+median, p99 and max per call of both, their ratio, and the largest difference between the two
+solutions. A subset is also solved by the same QP stated with cvxpy (parameters, compiled once)
++ Clarabel and by the controller's "clarabel" reference solver. The paper reports 0.201 ms mean
+for its task-space QP (BPMPD, Intel i7-10710U).
 
-Run: ``PYTHONPATH=src python benchmarks/bench_tsc.py [--steps N] [--baseline-steps N]``
+The previous code (the hand-written active-set solver) is commit 21dfb83::
+
+    git worktree add /tmp/tsc-old 21dfb83
+    PYTHONPATH=src python benchmarks/bench_tsc.py --baseline-src /tmp/tsc-old
+
+Targets (issue 11): closed-loop median within 1.5x of the previous code's; random hard inputs
+<= 0.10 ms median; solutions equal to the previous code's within 1e-6 rad/s.
 """
 
 from __future__ import annotations
@@ -21,42 +33,60 @@ from __future__ import annotations
 import argparse
 import functools
 import gc
+import os
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 import numpy as np
 
-from vinespray.control import TaskSpaceConfig, TaskSpaceController
-from vinespray.robot import Gen3Sprayer
+HERE = Path(__file__).resolve()
+TARGET_RATIO = 1.5  # closed-loop median, new / previous
+TARGET_HARD_MS = 0.10  # [ms] median on the random hard inputs
+TARGET_DIFF = 1e-6  # [rad/s] largest |qdot_new - qdot_previous|
 
 
-def lawnmower_inputs(arm: Gen3Sprayer, tsc: TaskSpaceController, steps: int) -> list[tuple]:
-    """(q, v_d, qdot_d) of each step of a closed-loop lawnmower sweep."""
+def lawnmower_inputs(steps: int) -> np.ndarray:
+    """(steps, 18) rows (q (7), v_d (4), qdot_d (7)) of a closed-loop lawnmower sweep."""
+    from vinespray.control import TaskSpaceController
+    from vinespray.robot import Gen3Sprayer
+
+    arm = Gen3Sprayer()
+    tsc = TaskSpaceController(arm)
     dt = tsc.config.dt
     low, high = 0.5 - arm.mount_offset[2], 1.5 - arm.mount_offset[2]  # arm-base z [m]
     q = arm.q_preferred.copy()
     direction = 1.0
-    inputs = []
+    rows = []
     for k in range(steps):
         z = arm.spray_position(q)[2]
         if (direction > 0 and z >= high) or (direction < 0 and z <= low):
             direction = -direction
         v_x = 0.1 * np.sin(2 * np.pi * k * dt / 4.0)
         res = tsc.track(q, v_x, 0.3 * direction)
-        inputs.append((q.copy(), res.v_d.copy(), res.qdot_d.copy()))
+        rows.append(np.concatenate((q, res.v_d, res.qdot_d)))
         q = q + res.qdot * dt
-    return inputs
+    return np.array(rows)
 
 
-def random_inputs(arm: Gen3Sprayer, n: int, seed: int = 0) -> list[tuple]:
-    """Harder inputs: random poses, task and posture velocities (bounds often active)."""
+def random_inputs(n: int, seed: int = 0) -> np.ndarray:
+    """(n, 18) random poses, task and posture velocities (bounds often active)."""
+    from vinespray.robot import Gen3Sprayer
+
+    arm = Gen3Sprayer()
     rng = np.random.default_rng(seed)
-    out = []
+    rows = []
     for _ in range(n):
         q = np.clip(arm.q_preferred + rng.normal(0, 0.6, 7), arm.q_min + 0.06, arm.q_max - 0.06)
-        out.append((q, rng.normal(0, 0.4, 4), rng.normal(0, 1.0, 7)))
-    return out
+        rows.append(np.concatenate((q, rng.normal(0, 0.4, 4), rng.normal(0, 1.0, 7))))
+    return np.array(rows)
+
+
+def split(row: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return row[:7], row[7:11], row[11:]
 
 
 def timed(fn: Callable[[], object], repeat: int = 1) -> float:
@@ -69,10 +99,52 @@ def timed(fn: Callable[[], object], repeat: int = 1) -> float:
     return best * 1e-9
 
 
-def stats(times: Sequence[float]) -> tuple[float, float, float]:
+def stats(times: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
     """(median, p99, max) [ms]."""
     a = 1e3 * np.asarray(times)
     return float(np.median(a)), float(np.percentile(a, 99)), float(a.max())
+
+
+def worker(inputs_file: str, out_file: str, repeat: int) -> int:
+    """Solve and time every input with the ``vinespray`` on ``sys.path`` (old or new API)."""
+    from vinespray.control import TaskSpaceController
+    from vinespray.robot import Gen3Sprayer
+
+    tsc = TaskSpaceController(Gen3Sprayer())
+    out: dict[str, np.ndarray] = {}
+    with np.load(inputs_file) as data:
+        sets = {name: data[name] for name in data.files}
+    gc.disable()
+    try:
+        for name, rows in sets.items():
+            times, qdots, tracked = [], [], []
+            for row in rows:
+                q, v, d = split(row)
+                res = tsc.solve(q, v, d)
+                # the previous code returned the array and kept the status in ``tsc.info``
+                qdot = res if isinstance(res, np.ndarray) else res.qdot
+                status = tsc.info.status if isinstance(res, np.ndarray) else res.status
+                qdots.append(qdot)
+                tracked.append(status == "tracked")
+                times.append(timed(functools.partial(tsc.solve, q, v, d), repeat))
+            out[f"{name}_time"] = np.array(times)
+            out[f"{name}_qdot"] = np.array(qdots)
+            out[f"{name}_tracked"] = np.array(tracked)
+    finally:
+        gc.enable()
+    np.savez(out_file, **out)
+    return 0
+
+
+def run_worker(src: Path, inputs_file: str, repeat: int) -> dict[str, np.ndarray]:
+    """Run :func:`worker` in a subprocess with ``src`` first on the import path."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out_file = os.path.join(tmp, "out.npz")
+        env = {**os.environ, "PYTHONPATH": str(src)}
+        cmd = [sys.executable, str(HERE), "--worker", inputs_file, out_file, str(repeat)]
+        subprocess.run(cmd, env=env, check=True)
+        with np.load(out_file) as data:
+            return {name: data[name] for name in data.files}
 
 
 class CvxpyBaseline:
@@ -107,83 +179,129 @@ class CvxpyBaseline:
         return np.array(self.x.value)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=3000, help="closed-loop steps (default 3000)")
-    parser.add_argument(
-        "--baseline-steps", type=int, default=300, help="inputs solved by the baselines"
-    )
-    parser.add_argument("--hard", type=int, default=1000, help="random (hard) inputs")
-    parser.add_argument("--repeat", type=int, default=3, help="best of N calls per input")
-    args = parser.parse_args(argv)
+def independent_baselines(rows: np.ndarray, repeat: int) -> tuple[list, list, list, float]:
+    """Times of the current code, cvxpy + Clarabel and the 'clarabel' solver on ``rows``, and
+    the largest |qdot - cvxpy|."""
+    from vinespray.control import TaskSpaceConfig, TaskSpaceController
+    from vinespray.robot import Gen3Sprayer
 
     arm = Gen3Sprayer()
     tsc = TaskSpaceController(arm)
-    inputs = lawnmower_inputs(arm, tsc, args.steps)
+    cvx = CvxpyBaseline(tsc.config.w_p)
+    ref = TaskSpaceController(arm, TaskSpaceConfig(solver="clarabel"))
+    t_own, t_cvx, t_ref, deviation = [], [], [], 0.0
+    for row in rows:
+        q, v, d = split(row)
+        jac = arm.task_jacobian(q)
+        lb, ub = tsc.bounds(q)
+        own = tsc.solve(q, v, d)
+        v_scaled = v * own.task_scale
+        t_own.append(timed(functools.partial(tsc.solve, q, v, d), repeat))
+        t_cvx.append(timed(functools.partial(cvx.solve, jac, v_scaled, d, lb, ub)))
+        t_ref.append(timed(functools.partial(ref.solve, q, v, d)))
+        gap = np.abs(cvx.solve(jac, v_scaled, d, lb, ub) - own.qdot).max()
+        deviation = max(deviation, float(gap))
+    return t_own, t_cvx, t_ref, deviation
 
-    gc.disable()
-    try:
-        t_jac, t_solve, statuses, iterations = [], [], [], []
-        for q, v, d in inputs:
-            t_jac.append(timed(functools.partial(arm.evaluate, q), args.repeat))
-            t_solve.append(timed(functools.partial(tsc.solve, q, v, d), args.repeat))
-            statuses.append(tsc.info.status)
-            iterations.append(tsc.info.iterations)
-        t_hard, hard_status = [], []
-        for q, v, d in random_inputs(arm, args.hard):
-            t_hard.append(timed(functools.partial(tsc.solve, q, v, d), args.repeat))
-            hard_status.append((tsc.info.status, tsc.info.iterations))
 
-        stride = max(1, len(inputs) // args.baseline_steps)
-        subset = inputs[::stride][: args.baseline_steps]
-        cvx = CvxpyBaseline(tsc.config.w_p)
-        ref = TaskSpaceController(arm, TaskSpaceConfig(solver="clarabel"))
-        t_cvx, t_ref, t_own, deviation = [], [], [], 0.0
-        for q, v, d in subset:
-            jac = arm.task_jacobian(q)
-            lb, ub = (b.copy() for b in tsc.bounds(q))
-            own = tsc.solve(q, v, d)
-            scale = tsc.info.task_scale
-            t_own.append(timed(functools.partial(tsc.solve, q, v, d), args.repeat))
-            t_cvx.append(timed(functools.partial(cvx.solve, jac, v * scale, d, lb, ub)))
-            t_ref.append(timed(functools.partial(ref.solve, q, v, d)))
-            gap = np.abs(cvx.solve(jac, v * scale, d, lb, ub) - own).max()
-            deviation = max(deviation, float(gap))
-    finally:
-        gc.enable()
-
-    n = len(inputs)
-    tracked = sum(s == "tracked" for s in statuses)
-    print(f"task-space QP benchmark: {n} closed-loop lawnmower steps, dt = {tsc.config.dt} s")
-    print(
-        f"  statuses: {tracked} tracked exactly, {n - tracked} saturated; "
-        f"steps with active bounds: {sum(i > 0 for i in iterations)}"
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=3000, help="closed-loop steps (default 3000)")
+    parser.add_argument("--hard", type=int, default=1000, help="random (hard) inputs")
+    parser.add_argument("--repeat", type=int, default=3, help="best of N calls per input")
+    parser.add_argument(
+        "--baseline-src",
+        type=Path,
+        default=None,
+        help="a checkout of the previous code (its src/ is imported in a subprocess)",
     )
-    hard_tracked = sum(s == "tracked" for s, _ in hard_status)
-    print(
-        f"  random hard inputs: {hard_tracked} tracked (of which "
-        f"{sum(s == 'tracked' and i > 0 for s, i in hard_status)} with active bounds), "
-        f"{len(hard_status) - hard_tracked} saturated (eq. 18 fallback)"
+    parser.add_argument("--rounds", type=int, default=3, help="alternating rounds (default 3)")
+    parser.add_argument(
+        "--independent", type=int, default=200, help="inputs solved by cvxpy and Clarabel"
     )
-    header = f"  {'':44s}{'median':>10s}{'p99':>10s}{'max':>10s}{'ratio':>9s}"
-    print(header + "   [ms]")
+    args = parser.parse_args(argv)
+
+    import vinespray
+
+    src = Path(vinespray.__file__).resolve().parents[1]
+    sets = {"closed_loop": lawnmower_inputs(args.steps), "hard": random_inputs(args.hard)}
+    with tempfile.TemporaryDirectory() as tmp:
+        inputs_file = os.path.join(tmp, "inputs.npz")
+        np.savez(inputs_file, **sets)
+        new: dict[str, np.ndarray] = {}
+        old: dict[str, np.ndarray] = {}
+        for _ in range(args.rounds):  # alternate, so that both see the same load
+            for store, tree in ((new, src), (old, args.baseline_src)):
+                if tree is None:
+                    continue
+                out = run_worker(tree / "src" if store is old else tree, inputs_file, args.repeat)
+                for key, value in out.items():
+                    keep = key.endswith("_time") and key in store
+                    store[key] = np.minimum(store[key], value) if keep else value
+    stride = max(1, args.steps // max(1, args.independent))
+    t_own, t_cvx, t_ref, deviation = independent_baselines(
+        sets["closed_loop"][::stride][: args.independent], args.repeat
+    )
+
+    print(
+        f"task-space QP benchmark: {args.steps} closed-loop lawnmower steps, "
+        f"{args.hard} random hard inputs; best of {args.repeat} calls x {args.rounds} rounds"
+    )
+    print(f"  code under test: {src}")
+    if args.baseline_src is not None:
+        print(f"  previous code:   {args.baseline_src / 'src'}")
+    for name, label in (("closed_loop", "closed-loop steps"), ("hard", "random hard inputs")):
+        tracked = new[f"{name}_tracked"]
+        print(f"  {label}: {tracked.sum()} tracked exactly, {(~tracked).sum()} saturated (eq. 18)")
+    header = f"  {'[ms] per solve (kinematics + bounds + QP)':46s}"
+    header += f"{'median':>9s}{'p99':>9s}{'max':>9s}"
+    if old:
+        header += f"{'prev med':>10s}{'prev p99':>10s}{'prev max':>10s}{'ratio':>8s}"
+    print(header)
+    ratios = {}
+    for name, label in (("closed_loop", "closed-loop steps"), ("hard", "random hard inputs")):
+        line = f"  {label:46s}" + "".join(f"{x:9.4f}" for x in stats(new[f"{name}_time"]))
+        if old:
+            prev = stats(old[f"{name}_time"])
+            ratios[name] = stats(new[f"{name}_time"])[0] / prev[0]
+            line += "".join(f"{x:10.4f}" for x in prev) + f"{ratios[name]:7.2f}x"
+        print(line)
+    n_ind = len(t_own)
     med_own = stats(t_own)[0]
-    rows = [
-        ("Jacobian J4D (evaluate: FK + jac + roll row)", t_jac, False),
-        ("solve, all steps (active_set)", t_solve, False),
-        ("solve, random hard inputs (active_set)", t_hard, False),
-        (f"solve, {len(subset)} baseline inputs (active_set)", t_own, True),
-        ("cvxpy + Clarabel (same QP, parameters)", t_cvx, True),
-        ("controller with 'clarabel' solver", t_ref, True),
-    ]
-    for name, times, compare in rows:
+    for label, times in (
+        (f"{n_ind} closed-loop steps, code under test", t_own),
+        ("  same, cvxpy + Clarabel (same QP, parameters)", t_cvx),
+        ("  same, controller with 'clarabel' solver", t_ref),
+    ):
         med, p99, mx = stats(times)
-        ratio = f"{med / med_own:8.1f}x" if compare else ""
-        print(f"  {name:44s}{med:10.4f}{p99:10.4f}{mx:10.4f}{ratio:>9s}")
-    print(f"  max |qdot - cvxpy| over the baseline inputs: {deviation:.2e} rad/s")
+        print(f"  {label:46s}{med:9.4f}{p99:9.4f}{mx:9.4f}   ratio {med / med_own:6.1f}x")
+    print(f"  max |qdot - cvxpy| over those {n_ind} steps: {deviation:.2e} rad/s")
     print("  paper (BPMPD, i7-10710U): 0.201 ms mean per task-space QP")
+
+    hard_med = stats(new["hard_time"])[0]
+    print("targets (issue 11):")
+    print(
+        f"  random hard inputs median {hard_med:.4f} ms <= {TARGET_HARD_MS} ms: "
+        f"{'met' if hard_med <= TARGET_HARD_MS else 'NOT met'}"
+    )
+    if old:
+        ratio = ratios["closed_loop"]
+        print(
+            f"  closed-loop median {ratio:.2f}x the previous code's <= {TARGET_RATIO}x: "
+            f"{'met' if ratio <= TARGET_RATIO else 'NOT met'}"
+        )
+        for name in ("closed_loop", "hard"):
+            diff = float(np.abs(new[f"{name}_qdot"] - old[f"{name}_qdot"]).max())
+            same = int((new[f"{name}_tracked"] == old[f"{name}_tracked"]).sum())
+            print(
+                f"  {name}: max |qdot - previous| {diff:.2e} rad/s <= {TARGET_DIFF:g}: "
+                f"{'met' if diff <= TARGET_DIFF else 'NOT met'}; same status on {same} of "
+                f"{len(new[f'{name}_tracked'])}"
+            )
     return 0
 
 
 if __name__ == "__main__":
+    if len(sys.argv) == 5 and sys.argv[1] == "--worker":
+        sys.exit(worker(sys.argv[2], sys.argv[3], int(sys.argv[4])))
     sys.exit(main())

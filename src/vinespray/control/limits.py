@@ -24,7 +24,7 @@ class VelocityLimit:
 
     def clip(self, qdot: ArrayLike) -> FloatArray:
         """``qdot`` (..., 7) [rad/s] clipped into this box (a new array)."""
-        return np.clip(qdot, self.lower, self.upper)
+        return np.minimum(np.maximum(qdot, self.lower), self.upper)
 
 
 class PositionLimit:
@@ -34,11 +34,13 @@ class PositionLimit:
         self.q_min = np.array(q_min, dtype=float)  # (7,) [rad]
         self.q_max = np.array(q_max, dtype=float)  # (7,) [rad]
         self.margin = float(margin)  # [rad]
+        self.lowest = self.q_min + self.margin  # (7,) [rad] the lowest angle a joint may reach
+        self.highest = self.q_max - self.margin  # (7,) [rad] the highest
 
     def bounds(self, q: ArrayLike, dt: float) -> tuple[FloatArray, FloatArray]:
         """(lower, upper), each (7,) [rad/s]: the velocity bounds at ``q`` for period ``dt`` [s]."""
         q = np.asarray(q, dtype=float)
-        return (self.q_min + self.margin - q) / dt, (self.q_max - self.margin - q) / dt
+        return (self.lowest - q) / dt, (self.highest - q) / dt
 
 
 def combine(

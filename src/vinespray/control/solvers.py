@@ -42,7 +42,7 @@ from vinespray.errors import SolverError
 FloatArray = NDArray[np.float64]
 log = logging.getLogger(__name__)
 
-_PRIMAL_TOL = 1e-10  # [rad/s] DAQP's tolerance on the bounds (the result is clipped into them)
+_PRIMAL_TOL = 1e-12  # [rad/s] DAQP's tolerance on the bounds (the result is clipped into them)
 
 
 class TaskStatus(enum.StrEnum):
@@ -112,23 +112,20 @@ class TwoStageSolver:
         or when eq. 18 cannot be solved.
         """
         t0 = time.perf_counter()
-        if not all(np.isfinite(a).all() for a in (jac, v, d, lb, ub)):
-            raise SolverError(
-                "task-space QP: non-finite input",
-                problem=problem_data(jac, v, d, lb, ub, self.w_p),
-            )
         x, iterations, reason = self.backend.exact(jac, v, d, lb, ub)
         if x is not None:
-            x = np.clip(x, lb, ub)
-            residual = float(np.abs(jac @ x - v).max())
+            np.minimum(np.maximum(x, lb, out=x), ub, out=x)  # within the solver's tolerance
+            residual = np.abs(jac @ x - v).max()  # NaN (so not tracked) on non-finite input
             if residual <= self.backend.residual_tol:
                 return QPSolution(x, TaskStatus.TRACKED, iterations, time.perf_counter() - t0)
             reason = f"residual {residual:.3g}"
         log.debug("task not trackable (%s): eq. 18 fallback", reason)
         x, more, reason = self.backend.weighted(jac, v, d, lb, ub)
-        if x is None:
+        if x is None or not np.isfinite(x).all():
+            if x is not None:
+                reason = "non-finite joint velocities (non-finite input?)"
             raise SolverError(
-                f"{self.name} could not solve eq. 18: {reason}",
+                f"task-space QP: {self.name} could not solve eq. 18: {reason}",
                 problem=problem_data(jac, v, d, lb, ub, self.w_p),
             )
         x = np.clip(x, lb, ub)
@@ -136,38 +133,61 @@ class TwoStageSolver:
 
 
 class DaqpSolver:
-    """P1 and P2 with DAQP (``daqp.solve``, one call each)."""
+    """P1 and P2 with DAQP, one ``daqp.Model`` each (set up once, updated every solve)."""
 
     name = "daqp"
     residual_tol = 1e-10
 
     def __init__(self, *, w_p: float, max_iterations: int) -> None:
         self.w_p = float(w_p)
-        self.settings = {"primal_tol": _PRIMAL_TOL, "iter_limit": int(max_iterations)}
         self._eye = np.eye(7)
-        self._no_rows = np.zeros((0, 7))
-        # the 7 bounds are DAQP's simple bounds (inequalities), the 4 task rows equalities
-        self._sense = np.array([0] * 7 + [5] * 4, dtype=np.int32)
+        settings = {"primal_tol": _PRIMAL_TOL, "iter_limit": int(max_iterations)}
+        # P1: the 7 bounds are DAQP's simple bounds, then the 4 task rows as equalities (sense 5);
+        # (2, 11) rows lower, upper: [lb, v] and [ub, v], rewritten by each solve
+        self._bounds = np.array([[-1.0] * 11, [1.0] * 11])
+        sense = np.array([0] * 7 + [5] * 4, dtype=np.intc)
+        self._exact = self._model(np.eye(4, 7), self._bounds[1], self._bounds[0], sense, settings)
+        # P2: only the simple bounds
+        self._box_upper, self._box_lower = np.ones(7), -np.ones(7)
+        no_rows = np.zeros((0, 7))
+        self._weighted = self._model(no_rows, self._box_upper, self._box_lower, None, settings)
+
+    def _model(
+        self,
+        a: FloatArray,
+        upper: FloatArray,
+        lower: FloatArray,
+        sense: NDArray[np.intc] | None,
+        settings: dict[str, float],
+    ) -> Any:
+        model = daqp.Model()
+        flag, _ = model.setup(self._eye, np.zeros(7), a, upper, lower, sense)
+        if flag < 0:
+            raise SolverError(f"DAQP set-up failed with exit flag {flag}")
+        model.settings = settings
+        return model
+
+    @staticmethod
+    def _result(model: Any) -> tuple[FloatArray | None, int, str]:
+        x, _, flag, info = model.solve()
+        return (x if flag == 1 else None), int(info["iterations"]), f"DAQP exit flag {flag}"
 
     def exact(
         self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
     ) -> tuple[FloatArray | None, int, str]:
-        upper = np.concatenate((ub, v))
-        lower = np.concatenate((lb, v))
-        x, _, flag, info = daqp.solve(
-            self._eye, -d, jac, upper, lower, self._sense, **self.settings
-        )
-        return (x if flag == 1 else None), int(info["iterations"]), f"DAQP exit flag {flag}"
+        bounds = self._bounds
+        bounds[0, :7], bounds[1, :7], bounds[:, 7:] = lb, ub, v
+        self._exact.update(f=-d, A=jac, bupper=bounds[1], blower=bounds[0])
+        return self._result(self._exact)
 
     def weighted(
         self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray
     ) -> tuple[FloatArray | None, int, str]:
+        self._box_upper[:], self._box_lower[:] = ub, lb
         hessian = jac.T @ jac + self.w_p * self._eye
         f = -(v @ jac + self.w_p * d)
-        x, _, flag, info = daqp.solve(
-            hessian, f, self._no_rows, np.array(ub), np.array(lb), **self.settings
-        )
-        return (x if flag == 1 else None), int(info["iterations"]), f"DAQP exit flag {flag}"
+        self._weighted.update(H=hessian, f=f, bupper=self._box_upper, blower=self._box_lower)
+        return self._result(self._weighted)
 
 
 class ClarabelSolver:
