@@ -237,6 +237,10 @@ def _strip_auto(data: dict[str, Any], path: str = "") -> dict[str, Any]:
 
 def _migrate(data: dict[str, Any]) -> dict[str, Any]:
     """A first-layout mapping in today's layout (notes logged), or an error naming the new key."""
+    tsc = data.get("tsc")
+    if isinstance(tsc, dict) and tsc.get("solver") == "active_set":  # the hand-written solver
+        tsc["solver"] = "daqp"
+        log.warning("tsc.solver = active_set is now daqp (the QP library that replaced it)")
     for old, (new, what) in MIGRATIONS.items():
         section, _, name = old.partition(".")
         sect = data.get(section)
