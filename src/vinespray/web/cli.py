@@ -1,0 +1,94 @@
+"""``vinespray edit [ROW] [--image PHOTO | --scan SCAN] [--port N] [--no-browser]``."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import secrets
+import socket
+import sys
+import tempfile
+import threading
+import webbrowser
+from pathlib import Path
+from typing import Any
+
+from vinespray.errors import VinesprayError
+
+log = logging.getLogger(__name__)
+
+
+def register(sub: Any) -> None:
+    """Add the ``edit`` sub-command to the CLI's sub-parsers."""
+    p = sub.add_parser(
+        "edit",
+        help="edit a row in the browser: boundaries over a photo or a scan, live validation, "
+        "reference, simulation",
+    )
+    p.add_argument(
+        "row", nargs="?", help="row file to edit (.yaml or .csv), inside the current folder"
+    )
+    back = p.add_mutually_exclusive_group()
+    back.add_argument("--image", metavar="PHOTO", help="photo of the row side as background")
+    back.add_argument("--scan", metavar="SCAN", help="point cloud of the row as background")
+    p.add_argument("--config", help="run configuration (YAML); default: built-in defaults")
+    p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: any free port)")
+    p.add_argument("--no-browser", action="store_true", help="print the URL, do not open it")
+    p.set_defaults(func=cmd_edit)
+
+
+def _listen(port: int) -> socket.socket:
+    if not 0 <= port <= 65535:
+        raise VinesprayError(f"--port {port}: expected 0..65535 (0: any free port)")
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind(("127.0.0.1", port))
+    except OSError as exc:
+        sock.close()
+        raise VinesprayError(f"--port {port}: cannot listen on 127.0.0.1: {exc.strerror}") from None
+    sock.listen(64)
+    return sock
+
+
+def cmd_edit(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from vinespray.config import load_config
+    from vinespray.row.io import load_row
+    from vinespray.web import background as bg
+    from vinespray.web.app import create_app
+    from vinespray.web.paths import resolve_inside
+    from vinespray.web.session import EditorSession
+
+    root = Path.cwd().resolve()
+    config = load_config(args.config) if args.config else None
+    back = bg.Background()
+    if args.image:
+        back = bg.photo(args.image)
+    elif args.scan:
+        back = bg.scan(args.scan)
+    row, path = None, None
+    if args.row:
+        path = resolve_inside(root, args.row)  # files are saved inside the folder only
+        if path.exists():
+            row = load_row(args.row)
+        else:
+            log.info("%s: no such file yet, starting with an empty row", args.row)
+    elif back.detected is not None:
+        row = back.detected
+    session = EditorSession(root, config=config, row=row, path=path)
+    token = secrets.token_urlsafe(24)
+    sock = _listen(args.port)
+    host, port = sock.getsockname()[:2]
+    url = f"http://{host}:{port}/?token={token}"
+    with tempfile.TemporaryDirectory(prefix="vinespray-edit-") as runs:
+        app = create_app(session, token=token, runs_dir=Path(runs), background=back)
+        server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
+        sys.stdout.write(url + "\n")
+        sys.stdout.flush()
+        if not args.no_browser:
+            threading.Timer(0.3, webbrowser.open, args=(url,)).start()
+        log.info("editing %s in %s", args.row or "a new row", root)
+        server.run(sockets=[sock])
+    return 0

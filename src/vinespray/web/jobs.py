@@ -1,0 +1,113 @@
+"""Simulations started from the page, run one at a time in a background thread.
+
+:func:`run_simulation` is the only place the editor calls the simulator and the report writer,
+so a change of their interface is adapted here alone.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from vinespray.config import RunConfig
+from vinespray.row.model import Row
+
+log = logging.getLogger(__name__)
+
+
+def run_simulation(
+    row: Row,
+    config: RunConfig,
+    out_dir: Path,
+    progress: Callable[[float], None],
+) -> dict[str, Any]:
+    """Spray ``row`` on the kinematic plant, write the run's directory ``out_dir`` (report,
+    metrics, figures) and answer its metrics; ``progress(fraction)`` as the run goes."""
+    from vinespray.report.run_report import write_run_report
+    from vinespray.sim.loop import simulate
+
+    kinematic = config.replace(sim=dataclasses.replace(config.sim, plant="kinematic"))
+    run = simulate(kinematic, row, progress=progress)
+    metrics = write_run_report(run, out_dir, title=f"vinespray edit: {row.name or 'row'}")
+    return metrics
+
+
+@dataclass
+class Job:
+    """One simulation: ``state`` is "running", "done" or "failed"."""
+
+    id: str
+    out_dir: Path
+    state: str = "running"
+    progress: float = 0.0
+    metrics: dict[str, Any] | None = None
+    error: str | None = None
+    figures: list[str] = field(default_factory=list)  # file names in out_dir
+
+    def view(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "state": self.state,
+            "progress": self.progress,
+            "metrics": self.metrics,
+            "error": self.error,
+        }
+
+
+Runner = Callable[[Row, RunConfig, Path, Callable[[float], None]], dict[str, Any]]
+
+
+class Jobs:
+    """Simulations by id; one worker thread, so runs queue rather than share the 2 cores."""
+
+    def __init__(self, *, runner: Runner = run_simulation) -> None:
+        self._runner = runner
+        self._jobs: dict[str, Job] = {}
+        self._lock = threading.Lock()
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="vinespray-sim")
+
+    def start(self, row: Row, config: RunConfig, *, out_dir: Path | None, runs_dir: Path) -> Job:
+        """Queue a run of ``row``; it writes ``out_dir``, or ``runs_dir/run-<id>`` if None."""
+        with self._lock:
+            job_id = str(len(self._jobs) + 1)
+            job = Job(id=job_id, out_dir=out_dir or runs_dir / f"run-{job_id}")
+            self._jobs[job.id] = job
+        self._pool.submit(self._run, job, row, config)
+        return job
+
+    def get(self, job_id: str) -> Job | None:
+        with self._lock:
+            return self._jobs.get(job_id)
+
+    def _run(self, job: Job, row: Row, config: RunConfig) -> None:
+        def progress(fraction: float) -> None:
+            job.progress = min(max(float(fraction), 0.0), 0.99)
+
+        try:
+            metrics = self._runner(row, config, job.out_dir, progress)
+            # the metrics as written (plain JSON), not the objects in memory
+            metrics_file = job.out_dir / "metrics.json"
+            if metrics_file.is_file():
+                metrics = json.loads(metrics_file.read_text(encoding="utf-8"))
+            job.figures = sorted(p.name for p in job.out_dir.glob("*.png"))
+            job.metrics = metrics
+            job.progress = 1.0
+            if metrics.get("finished") is False:  # a run that went wrong never reads as done
+                job.error = "the run stopped before the end of the row (see its metrics)"
+                job.state = "failed"
+            else:
+                job.state = "done"
+        except Exception as exc:  # any failure is the job's state, shown as one line
+            log.exception("simulation %s failed", job.id)
+            job.error = " ".join(f"{type(exc).__name__}: {exc}".split())
+            job.state = "failed"
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
