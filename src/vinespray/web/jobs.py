@@ -39,6 +39,14 @@ def run_simulation(
     return metrics
 
 
+#: the figures the page shows first, in this order; any others follow by name
+FIGURE_ORDER = ("tracking_reference.png", "x_components.png", "dose.png", "tracking_optimal.png")
+
+
+def _figure_rank(name: str) -> tuple[int, str]:
+    return (FIGURE_ORDER.index(name) if name in FIGURE_ORDER else len(FIGURE_ORDER), name)
+
+
 @dataclass
 class Job:
     """One simulation: ``state`` is "running", "done" or "failed"."""
@@ -96,7 +104,7 @@ class Jobs:
             metrics_file = job.out_dir / "metrics.json"
             if metrics_file.is_file():
                 metrics = json.loads(metrics_file.read_text(encoding="utf-8"))
-            job.figures = sorted(p.name for p in job.out_dir.glob("*.png"))
+            job.figures = sorted((p.name for p in job.out_dir.glob("*.png")), key=_figure_rank)
             job.metrics = metrics
             job.progress = 1.0
             if metrics.get("finished") is False:  # a run that went wrong never reads as done

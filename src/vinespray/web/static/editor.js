@@ -115,6 +115,9 @@
         if (isFinite(up)) z1 = Math.max(z1, up);
       }
     }
+    for (const v of (S.reference && S.reference.vertices) || []) {
+      x0 = Math.min(x0, v[0]); x1 = Math.max(x1, v[0]);
+    }
     const bg = S.background;
     if (bg.kind === "scan" && bg.points && bg.points.x.length) {
       for (const x of [Math.min(...bg.points.x), Math.max(...bg.points.x)]) {
@@ -241,9 +244,9 @@
     }
     const [, gy] = toScreen(0, 0);
     el("line", { x1: 0, y1: gy, x2: w, y2: gy, class: "ground" }, g);
-    el("text", { x: w - 8, y: gy + 14, class: "axis end" }, g).textContent = "ground, z = 0";
-    el("text", { x: 4, y: 14, class: "axis" }, g).textContent = "z [m]";
-    el("text", { x: w - 8, y: h - 6, class: "axis end" }, g).textContent = "x [m]";
+    el("text", { x: 40, y: gy - 5, class: "axis" }, g).textContent = "ground, z = 0";
+    el("text", { x: 34, y: 14, class: "axis" }, g).textContent = "z [m]";
+    el("text", { x: w - 8, y: h - 22, class: "axis end" }, g).textContent = "x [m]";
     // scale bar
     const len = niceStep(110 / S.view.ppm);
     const px = len * S.view.ppm;
@@ -304,7 +307,7 @@
       });
       const [lx, ly] = toScreen(Number(seg.x[0]), Number(seg.upper[0]));
       if (isFinite(lx) && isFinite(ly))
-        el("text", { x: lx, y: ly - 10, class: "vinelabel" }, g).textContent = "vine " + i;
+        el("text", { x: lx + 10, y: ly - 10, class: "vinelabel" }, g).textContent = "vine " + i;
     });
     const at = S.status.at;
     S.row.segments.forEach((seg, i) => {
@@ -942,7 +945,7 @@
     S.row.name = $("row-name").value;
     commit(before);
   });
-  window.addEventListener("resize", render);
+  new ResizeObserver(() => render()).observe(stage);
 
   async function init() {
     $("hint").hidden = true;
