@@ -107,6 +107,8 @@ def settled(drv: Any) -> None:
 
 
 def open_page(drv: Any, url: str) -> None:
+    # leave the previous test's page without its "unsaved changes" question
+    drv.execute_script("if (window.editor) window.editor.state.modified = false;")
     drv.get(url)
     wait_for(lambda: drv.execute_script("return document.body.dataset.ready") == "1", what="page")
     settled(drv)

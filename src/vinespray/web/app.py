@@ -42,6 +42,8 @@ CSP = (
     "default-src 'self'; img-src 'self' data: blob:; style-src 'self'; script-src 'self'; "
     "connect-src 'self'; frame-ancestors 'none'; form-action 'none'"
 )
+#: the largest request body read (a row of 100 000 points is about 6 MB of JSON)
+MAX_BODY_BYTES = 16_000_000
 
 
 class BadRequest(VinesprayError):
@@ -121,7 +123,14 @@ def _reject_constant(name: str) -> None:
 
 async def _json(request: Request, *, required: bool = True) -> Any:
     """The request's JSON body; raises :class:`BadRequest` for malformed JSON."""
-    raw = await request.body()
+    chunks: list[bytes] = []
+    size = 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > MAX_BODY_BYTES:
+            raise BadRequest(f"request body larger than {MAX_BODY_BYTES} bytes")
+        chunks.append(chunk)
+    raw = b"".join(chunks)
     if not raw.strip():
         if required:
             raise BadRequest("expected a JSON body")

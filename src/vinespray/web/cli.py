@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import logging
 import secrets
+import signal
 import socket
 import sys
 import tempfile
@@ -90,5 +91,22 @@ def cmd_edit(args: argparse.Namespace) -> int:
         if not args.no_browser:
             threading.Timer(0.3, webbrowser.open, args=(url,)).start()
         log.info("editing %s in %s", args.row or "a new row", root)
-        server.run(sockets=[sock])
+        # uvicorn shuts down on Ctrl+C or SIGTERM, then raises the signal again: here that ends
+        # the editor normally, so the runs' temporary folder is removed
+        previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            server.run(sockets=[sock])
+        except _Stopped:
+            pass
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     return 0
+
+
+class _Stopped(Exception):
+    """Ctrl+C or SIGTERM after uvicorn has shut down."""
+
+
+def _stop(signum: int, frame: object) -> None:
+    raise _Stopped

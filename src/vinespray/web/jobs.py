@@ -9,9 +9,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import queue
 import threading
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -73,13 +73,15 @@ Runner = Callable[[Row, RunConfig, Path, Callable[[float], None]], dict[str, Any
 
 
 class Jobs:
-    """Simulations by id; one worker thread, so runs queue rather than share the 2 cores."""
+    """Simulations by id, run one after the other by one worker thread (runs queue rather than
+    share the cores). The thread is a daemon: stopping the editor does not wait for a run."""
 
     def __init__(self, *, runner: Runner = run_simulation) -> None:
         self._runner = runner
         self._jobs: dict[str, Job] = {}
         self._lock = threading.Lock()
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="vinespray-sim")
+        self._queue: queue.Queue[tuple[Job, Row, RunConfig] | None] = queue.Queue()
+        self._worker: threading.Thread | None = None
 
     def start(self, row: Row, config: RunConfig, *, out_dir: Path | None, runs_dir: Path) -> Job:
         """Queue a run of ``row``; it writes ``out_dir``, or ``runs_dir/run-<id>`` if None."""
@@ -87,12 +89,21 @@ class Jobs:
             job_id = str(len(self._jobs) + 1)
             job = Job(id=job_id, out_dir=out_dir or runs_dir / f"run-{job_id}")
             self._jobs[job.id] = job
-        self._pool.submit(self._run, job, row, config)
+            if self._worker is None:
+                self._worker = threading.Thread(
+                    target=self._work, name="vinespray-sim", daemon=True
+                )
+                self._worker.start()
+        self._queue.put((job, row, config))
         return job
 
     def get(self, job_id: str) -> Job | None:
         with self._lock:
             return self._jobs.get(job_id)
+
+    def _work(self) -> None:
+        while (item := self._queue.get()) is not None:
+            self._run(*item)
 
     def _run(self, job: Job, row: Row, config: RunConfig) -> None:
         def progress(fraction: float) -> None:
@@ -118,4 +129,12 @@ class Jobs:
             job.state = "failed"
 
     def shutdown(self) -> None:
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        """Let the worker end after the run in progress; queued runs are dropped."""
+        while True:
+            try:
+                item = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if item is not None:
+                item[0].state, item[0].error = "failed", "the editor stopped before it began"
+        self._queue.put(None)

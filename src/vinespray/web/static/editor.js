@@ -307,7 +307,7 @@
       });
       const [lx, ly] = toScreen(Number(seg.x[0]), Number(seg.upper[0]));
       if (isFinite(lx) && isFinite(ly))
-        el("text", { x: lx + 10, y: ly - 10, class: "vinelabel" }, g).textContent = "vine " + i;
+        el("text", { x: lx + 8, y: ly - 14, class: "vinelabel" }, g).textContent = "vine " + i;
     });
     const at = S.status.at;
     S.row.segments.forEach((seg, i) => {
@@ -470,8 +470,11 @@
     $("delete-vine").disabled = !S.sel;
     $("remove-point").disabled = !(S.sel && S.sel.index !== undefined);
     $("draw").classList.toggle("active", S.mode === "draw");
+    $("draw").textContent = S.mode === "draw" ? "Finish vine" : "Draw vine";
     renderTable();
   }
+
+  let tableKey = "";
 
   function renderTable() {
     const sel = S.sel;
@@ -481,40 +484,56 @@
     $("vine-empty").hidden = !!seg;
     $("vine-index").textContent = seg ? String(sel.seg) : "";
     const body = $("points").querySelector("tbody");
-    if (!seg) { body.textContent = ""; return; }
-    const focused = document.activeElement && document.activeElement.id;
-    body.textContent = "";
+    if (!seg) { body.textContent = ""; tableKey = ""; return; }
+    const key = `${sel.seg}:${seg.x.length}`;
+    if (key !== tableKey) {
+      // rebuilt only when the vine or its number of points changes, so typing is never lost
+      tableKey = key;
+      body.textContent = "";
+      for (let j = 0; j < seg.x.length; j++) body.appendChild(tableRow(sel.seg, j));
+    }
     const at = S.status.at;
     for (let j = 0; j < seg.x.length; j++) {
-      const tr = document.createElement("tr");
-      if (sel.index === j) tr.className = "sel";
-      const th = document.createElement("td");
-      th.textContent = String(j);
-      tr.appendChild(th);
+      body.children[j].className = sel.index === j ? "sel" : "";
       for (const f of FIELDS) {
-        const td = document.createElement("td");
-        const input = document.createElement("input");
-        input.type = "text";
-        input.inputMode = "decimal";
-        input.id = `pt-${j}-${f}`;
-        input.value = seg[f][j] === null ? "" : String(seg[f][j]);
-        if (at && at.segment === sel.seg && at.index === j && at.field === f) input.className = "bad";
-        input.addEventListener("focus", () => { S.sel = { seg: sel.seg, index: j, field: f === "lower" ? "lower" : "upper" }; render(); });
-        input.addEventListener("change", () => setValue(sel.seg, j, f, input.value));
-        td.appendChild(input);
-        tr.appendChild(td);
+        const input = $(`pt-${j}-${f}`);
+        const value = seg[f][j] === null ? "" : String(seg[f][j]);
+        if (document.activeElement !== input && input.value !== value) input.value = value;
+        const bad = at && at.segment === sel.seg && at.index === j && at.field === f;
+        input.classList.toggle("bad", !!bad);
       }
-      const td = document.createElement("td");
-      const del = document.createElement("button");
-      del.className = "small";
-      del.textContent = "×";
-      del.title = "remove this point";
-      del.addEventListener("click", () => removePoint(sel.seg, j));
-      td.appendChild(del);
-      tr.appendChild(td);
-      body.appendChild(tr);
     }
-    if (focused && $(focused) && focused.startsWith("pt-")) $(focused).focus();
+  }
+
+  function tableRow(i, j) {
+    const tr = document.createElement("tr");
+    const th = document.createElement("td");
+    th.textContent = String(j);
+    tr.appendChild(th);
+    for (const f of FIELDS) {
+      const td = document.createElement("td");
+      const input = document.createElement("input");
+      input.type = "text";
+      input.inputMode = "decimal";
+      input.id = `pt-${j}-${f}`;
+      input.addEventListener("focus", () => {
+        S.sel = { seg: i, index: j, field: f === "lower" ? "lower" : "upper" };
+        render();
+        renderPanel();
+      });
+      input.addEventListener("change", () => setValue(i, j, f, input.value));
+      td.appendChild(input);
+      tr.appendChild(td);
+    }
+    const td = document.createElement("td");
+    const del = document.createElement("button");
+    del.className = "small";
+    del.textContent = "×";
+    del.title = "remove this point";
+    del.addEventListener("click", () => removePoint(i, j));
+    td.appendChild(del);
+    tr.appendChild(td);
+    return tr;
   }
 
   // ------------------------------------------------------------------------------ editing
@@ -946,6 +965,9 @@
     commit(before);
   });
   new ResizeObserver(() => render()).observe(stage);
+  window.addEventListener("beforeunload", (ev) => {
+    if (S.modified) ev.preventDefault(); // the browser asks before unsaved changes are lost
+  });
 
   async function init() {
     $("hint").hidden = true;
