@@ -31,6 +31,7 @@ from vinespray.web.background import Background, photo, scan
 from vinespray.web.jobs import Jobs
 from vinespray.web.paths import PathRefused, resolve_inside
 from vinespray.web.session import EditorSession
+from web_fixtures import write_png, write_row_scan
 
 DATA = Path(__file__).resolve().with_name("data")
 TOKEN = "test-token-123"
@@ -489,7 +490,7 @@ def test_simulate_failure_is_reported(folder: Path) -> None:
 
 def test_photo_background(folder: Path, tmp_path: Path) -> None:
     image = tmp_path / "row.png"
-    image.write_bytes(PNG + b"rest of a picture")
+    write_png(image, 4, 3)
     client = _client(folder, background=photo(image))
     body = client.get("/api/background").json()
     assert body["kind"] == "image" and body["name"] == "row.png"
@@ -539,17 +540,8 @@ def test_scan_background_with_the_perception_package(folder: Path, tmp_path: Pat
         import vinespray.perception  # noqa: F401
     except ImportError:
         pytest.skip("vinespray.perception is not importable yet (the scan helper's branch)")
-    from plyfile import PlyData, PlyElement
-
-    rng = np.random.default_rng(2)
-    x = rng.uniform(0.3, 2.8, 20_000)
-    z = rng.uniform(0.55, 1.1, 20_000)
-    y = rng.normal(0.0, 0.02, 20_000)
-    x = x[(x < 1.3) | (x > 1.9)]
-    vertex = np.zeros(len(x), dtype=[("x", "f4"), ("y", "f4"), ("z", "f4")])
-    vertex["x"], vertex["y"], vertex["z"] = x, y[: len(x)], z[: len(x)]
     path = tmp_path / "scan.ply"
-    PlyData([PlyElement.describe(vertex, "vertex")]).write(str(path))
+    write_row_scan(path)
     back = scan(path)
     assert back.kind == "scan" and back.detected is not None
     assert len(back.detected.segments) >= 1

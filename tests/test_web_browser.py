@@ -22,6 +22,7 @@ import pytest
 
 from vinespray.row.io import load_row, save_row
 from vinespray.row.model import Row, make_segment
+from web_fixtures import write_png, write_row_scan
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -294,33 +295,10 @@ def test_simulate_shows_the_figures(driver: Any, tmp_path: Path) -> None:
         no_console_errors(driver)
 
 
-def _png(path: Path, width: int, height: int) -> None:
-    """A plain PNG of ``width`` x ``height`` pixels: green foliage over brown ground."""
-    import struct
-    import zlib
-
-    rows = []
-    for v in range(height):
-        colour = b"\x5c\xa8\x40" if v < 0.8 * height else b"\x8a\x6a\x43"
-        rows.append(b"\x00" + colour * width)
-
-    def chunk(kind: bytes, data: bytes) -> bytes:
-        body = kind + data
-        return struct.pack(">I", len(data)) + body + struct.pack(">I", zlib.crc32(body))
-
-    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
-    path.write_bytes(
-        b"\x89PNG\r\n\x1a\n"
-        + chunk(b"IHDR", header)
-        + chunk(b"IDAT", zlib.compress(b"".join(rows)))
-        + chunk(b"IEND", b"")
-    )
-
-
 def test_photo_scale_and_ground_from_three_clicks(driver: Any, tmp_path: Path) -> None:
     folder = tmp_path / "work"
     folder.mkdir()
-    _png(folder / "row.png", 1000, 500)
+    write_png(folder / "row.png", 1000, 500)
     with editor(folder, "--image", "row.png") as url:
         open_page(driver, url)
         driver.execute_script("localStorage.clear()")
@@ -345,4 +323,84 @@ def test_photo_scale_and_ground_from_three_clicks(driver: Any, tmp_path: Path) -
         assert place["xLeft"] == pytest.approx(0.3 - 200 * 0.0025)
         assert place["zTop"] == pytest.approx(400 * 0.0025)
         assert "2.50 mm per pixel" in driver.find_element("id", "calib-state").text
+        no_console_errors(driver)
+
+
+def test_scan_side_view_and_detected_row(driver: Any, tmp_path: Path) -> None:
+    try:
+        import vinespray.perception  # noqa: F401
+    except ImportError:
+        pytest.skip("vinespray.perception is not importable yet (the scan helper's branch)")
+    folder = tmp_path / "work"
+    folder.mkdir()
+    write_row_scan(folder / "scan.ply")
+    with editor(folder, "--scan", "scan.ply") as url:
+        open_page(driver, url)
+        state = driver.execute_script(
+            "const s = window.editor.state;"
+            "return [s.background.kind, s.background.points.x.length, s.row.segments.length,"
+            " document.querySelectorAll('polygon.detected').length];"
+        )
+        kind, n_points, n_vines, n_detected = state
+        assert kind == "scan" and n_points > 10_000
+        assert n_vines == n_detected >= 1  # the detected row is the one edited
+        assert driver.find_element("id", "validity").text.startswith("Valid")
+        no_console_errors(driver)
+
+
+@contextlib.contextmanager
+def served(app: Any, token: str) -> Iterator[str]:
+    """``app`` on uvicorn in a thread of this process; yields the page's URL."""
+    import socket
+    import threading
+
+    import uvicorn
+
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    sock.listen()
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    try:
+        wait_for(lambda: server.started, what="uvicorn")
+        yield f"http://127.0.0.1:{sock.getsockname()[1]}/?token={token}"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+        sock.close()
+
+
+def test_scan_points_and_detected_boundaries_are_drawn(driver: Any, tmp_path: Path) -> None:
+    """The page's side of a scan background, from a Background built here (no perception)."""
+    import numpy as np
+
+    from vinespray.web.app import create_app
+    from vinespray.web.background import Background
+    from vinespray.web.session import EditorSession
+
+    detected = load_row(DATA / "short_row.yaml")
+    rng = np.random.default_rng(3)
+    x, z = rng.uniform(0.3, 1.3, 3000), rng.uniform(0.55, 1.1, 3000)
+    back = Background(
+        kind="scan", x=tuple(x.tolist()), z=tuple(z.tolist()), detected=detected, name="s.ply"
+    )
+    session = EditorSession(tmp_path, row=detected)
+    app = create_app(session, token="t0ken", runs_dir=tmp_path / "runs", background=back)
+    with served(app, "t0ken") as url:
+        open_page(driver, url)
+        assert (
+            driver.execute_script("return document.querySelectorAll('polygon.detected').length")
+            == 2
+        )
+        driver.execute_script(f"window.editor.setView({X0}, {Z0}, {PPM})")
+        # the points are drawn where they are: dark pixels inside the scanned box, none outside
+        count = (
+            "const [x0, z0, x1, z1] = arguments; const c = document.getElementById('background');"
+            "const a = window.editor.toScreen(x0, z1), b = window.editor.toScreen(x1, z0);"
+            "const d = c.getContext('2d').getImageData(a[0], a[1], b[0] - a[0], b[1] - a[1]).data;"
+            "let n = 0; for (let k = 3; k < d.length; k += 4) if (d[k] > 0) n++; return n;"
+        )
+        assert driver.execute_script(count, 0.35, 0.6, 1.25, 1.05) > 1000
+        assert driver.execute_script(count, 1.5, 0.2, 2.5, 0.5) == 0
         no_console_errors(driver)
