@@ -367,7 +367,7 @@
   function renderBubbles() {
     bubbles.textContent = "";
     const at = S.status.at, msg = S.status.error;
-    if (!msg) return;
+    if (!msg || !S.row.segments.length) return; // an empty row is said in the panel
     const div = document.createElement("div");
     div.className = "bubble";
     div.id = "error-bubble";
@@ -449,6 +449,9 @@
     if (S.status.valid) {
       v.className = "validity ok";
       v.textContent = "Valid: can be saved and simulated.";
+    } else if (S.status.error && !n) {
+      v.className = "validity";
+      v.textContent = "An empty row: draw a vine to save it (" + S.status.error + ").";
     } else if (S.status.error) {
       v.className = "validity bad";
       v.textContent = S.status.error;
