@@ -329,6 +329,30 @@ def test_open_edits_another_file(client: TestClient, folder: Path) -> None:
     assert client.get("/api/status").json()["path"] == "demo.yaml"
 
 
+TALL = "segments:\n  - x: [0, 1, 2]\n    lower: [0.3, 0.3, 0.3]\n    upper: [1.0, 2.5, 1.0]\n"
+
+
+@pytest.mark.parametrize("how", ["started with it", "opened"])
+def test_a_row_out_of_reach_is_edited_to_be_fixed(folder: Path, how: str) -> None:
+    (folder / "tall.yaml").write_text(TALL, encoding="utf-8")
+    if how == "opened":
+        client = _client(folder)
+        assert client.post("/api/open", json={"path": "tall.yaml"}).status_code == 200
+    else:
+        client = _client(folder, row_file="tall.yaml")
+    status = client.get("/api/status").json()
+    assert status["valid"] is False and status["path"] == "tall.yaml"
+    assert status["error"].startswith("tall.yaml: segments[0]: strokes reach up to")
+    assert status["at"] == {"segment": 0, "field": "upper", "index": 1}
+    row = client.get("/api/row").json()
+    assert row["segments"][0]["upper"] == [1.0, 2.5, 1.0]
+    assert client.post("/api/save").status_code == 422
+    row["segments"][0]["upper"][1] = 1.5
+    assert client.put("/api/row", json=row).status_code == 200
+    assert client.post("/api/save").status_code == 200
+    assert float(load_row(folder / "tall.yaml").segments[0].upper[1]) == 1.5
+
+
 # ------------------------------------------------------------------------------ paths: 403
 
 

@@ -91,7 +91,7 @@ class EditorSession:
         self.warnings: list[str] = []
         self.error: InvalidRow | None = None
         if row is not None:
-            self._keep(self.check(row_to_mapping(row)))
+            self._edit(row)
 
     # ------------------------------------------------------------------------------ validation
 
@@ -113,6 +113,14 @@ class EditorSession:
         except FeasibilityError as exc:
             raise InvalidRow(str(exc), at=locate(str(exc), row)) from None
         return Checked(row=row, warnings=warnings)
+
+    def _edit(self, row: Row) -> None:
+        """Edit a row read from a file: kept even when the robot cannot spray it (the
+        feasibility error is the session's error then), so the operator can fix it here."""
+        try:
+            self._keep(self.check(row_to_mapping(row)))
+        except InvalidRow as exc:
+            self.row, self.warnings, self.error = row, [], exc
 
     def _keep(self, checked: Checked) -> None:
         self.row = checked.row
@@ -141,8 +149,8 @@ class EditorSession:
         }
 
     def row_mapping(self) -> dict[str, Any]:
-        """The last valid row as ``{"name": ..., "segments": [{"x", "lower", "upper"}]}``
-        (no segments for a new, empty row)."""
+        """The row being edited (the last one the reader accepted) as ``{"name": ...,
+        "segments": [{"x", "lower", "upper"}]}`` (no segments for a new, empty row)."""
         if self.row is None:
             return {"name": "", "segments": []}
         data = row_to_mapping(self.row)
@@ -174,7 +182,7 @@ class EditorSession:
             message = str(exc).replace(str(path), source, 1)
             raise InvalidRow(message, at=locate(message)) from None
         self.path = path
-        self._keep(self.check(row_to_mapping(row)))
+        self._edit(row)
         log.info("editing %s", path)
         return self.status()
 
