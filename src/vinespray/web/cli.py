@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import secrets
 import signal
 import socket
@@ -52,6 +53,17 @@ def _listen(port: int) -> socket.socket:
     return sock
 
 
+def _has_browser() -> bool:
+    """Whether to open a browser: on a desktop, or when ``BROWSER`` names one (without a
+    display Python would start a text-mode browser in this terminal)."""
+    if os.environ.get("BROWSER") or sys.platform in ("darwin", "win32"):
+        return True
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return True
+    log.warning("no display: open the URL above in a browser")
+    return False
+
+
 def cmd_edit(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -88,7 +100,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
         server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
         sys.stdout.write(url + "\n")
         sys.stdout.flush()
-        if not args.no_browser:
+        if not args.no_browser and _has_browser():
             threading.Timer(0.3, webbrowser.open, args=(url,)).start()
         log.info("editing %s in %s", args.row or "a new row", root)
         # uvicorn shuts down on Ctrl+C or SIGTERM, then raises the signal again: here that ends
