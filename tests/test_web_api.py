@@ -255,6 +255,49 @@ def test_unknown_keys_and_wrong_shapes_are_refused(client: TestClient) -> None:
     assert client.get("/api/nothing").json() == {"error": "GET /api/nothing: Not Found"}
 
 
+SCALARS = st.none() | st.booleans() | st.integers() | st.text(max_size=5)
+JSON = st.recursive(
+    SCALARS | st.floats(allow_nan=False, allow_infinity=False),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=6), inner, max_size=4)
+    ),
+    max_leaves=20,
+)
+NUMBERS = st.lists(st.floats(-1, 3) | st.integers(-1, 3) | st.text(max_size=2), max_size=5)
+NEAR_ROWS = st.fixed_dictionaries(
+    {
+        "segments": st.lists(
+            st.fixed_dictionaries({"x": NUMBERS, "lower": NUMBERS, "upper": NUMBERS}), max_size=3
+        )
+    },
+    optional={"name": JSON, "version": JSON},
+)
+
+
+@pytest.fixture(scope="module")
+def fuzz_client(tmp_path_factory: pytest.TempPathFactory) -> TestClient:
+    root = tmp_path_factory.mktemp("fuzz")
+    shutil.copy(DATA / "short_row.yaml", root / "short_row.yaml")
+    return _client(root)
+
+
+@settings(max_examples=120, deadline=None)
+@given(body=JSON | NEAR_ROWS)
+def test_put_row_answers_any_json_with_one_line(fuzz_client: TestClient, body: Any) -> None:
+    client = fuzz_client
+    res = client.put("/api/row", json=body)
+    if body is None:  # no body at all
+        assert res.status_code == 400
+        return
+    assert res.status_code in (200, 422), res.text
+    if res.status_code == 422:
+        error = res.json()["error"]
+        assert error.startswith("short_row.yaml: ") and "\n" not in error
+        assert client.post("/api/save", json={}).status_code == 422
+    else:
+        assert client.get("/api/row").json()["segments"]
+
+
 # -------------------------------------------------------------------------------- open, save
 
 
