@@ -31,7 +31,7 @@ from vinespray.web.background import Background, photo, scan
 from vinespray.web.jobs import Jobs
 from vinespray.web.paths import PathRefused, resolve_inside
 from vinespray.web.session import EditorSession
-from web_fixtures import write_png, write_row_scan
+from web_fixtures import SRC, write_png, write_row_scan
 
 DATA = Path(__file__).resolve().with_name("data")
 TOKEN = "test-token-123"
@@ -41,7 +41,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 def _row_json(row: Row) -> dict[str, Any]:
     data = row_to_mapping(row)
-    return {"name": data["name"], "segments": data["segments"]}
+    del data["version"]
+    return data
 
 
 def _client(
@@ -620,7 +621,7 @@ def test_scan_background_with_the_perception_package(folder: Path, tmp_path: Pat
 
 
 def test_vinespray_edit_prints_the_url_first_and_serves_the_api(folder: Path) -> None:
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    env = {**os.environ, "PYTHONPATH": SRC}
     proc = subprocess.Popen(
         [sys.executable, "-m", "vinespray.cli", "edit", "short_row.yaml", "--no-browser"],
         cwd=folder,

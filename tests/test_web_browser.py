@@ -22,7 +22,7 @@ import pytest
 
 from vinespray.row.io import load_row, save_row
 from vinespray.row.model import Row, make_segment
-from web_fixtures import write_png, write_row_scan
+from web_fixtures import SRC, write_png, write_row_scan
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -72,7 +72,7 @@ def driver(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
 @contextlib.contextmanager
 def editor(folder: Path, *args: str) -> Iterator[str]:
     """A real ``vinespray edit ARGS --no-browser`` in ``folder``; yields the URL it printed."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    env = {**os.environ, "PYTHONPATH": SRC}
     proc = subprocess.Popen(
         [sys.executable, "-m", "vinespray.cli", "edit", *args, "--no-browser"],
         cwd=folder,

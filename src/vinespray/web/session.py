@@ -149,12 +149,12 @@ class EditorSession:
         }
 
     def row_mapping(self) -> dict[str, Any]:
-        """The row being edited (the last one the reader accepted) as ``{"name": ...,
-        "segments": [{"x", "lower", "upper"}]}`` (no segments for a new, empty row)."""
+        """The row being edited (the last one the reader accepted) in the YAML format's fields
+        but ``version``: ``{"name": ..., "segments": [{"x", "lower", "upper"}], ...}`` (no
+        segments for a new, empty row). Fields the page does not edit pass through it."""
         if self.row is None:
             return {"name": "", "segments": []}
-        data = row_to_mapping(self.row)
-        return {"name": data["name"], "segments": data["segments"]}
+        return {k: v for k, v in row_to_mapping(self.row).items() if k != "version"}
 
     def valid_row(self) -> Row:
         """The row to save or simulate; raises :class:`InvalidRow` when there is none."""

@@ -804,7 +804,8 @@
     S.undo = [];
     S.redo = [];
     S.sel = null;
-    $("save-path").value = S.path || "row.yaml";
+    const stem = S.background.kind === "scan" ? S.background.name.replace(/\.[^.]*$/, "") : "";
+    $("save-path").value = S.path || (stem ? stem + ".yaml" : "row.yaml");
     fit();
     renderPanel();
     await check(); // the server's row and validity are the page's from here on
