@@ -83,7 +83,9 @@ def cmd_edit(args: argparse.Namespace) -> int:
         back = bg.scan(args.scan)
     row, path = None, None
     if args.row:
-        path = resolve_inside(root, args.row)  # files are saved inside the folder only
+        given = Path(args.row)
+        relative = os.path.relpath(given.resolve(), root) if given.is_absolute() else args.row
+        path = resolve_inside(root, relative)  # files are saved inside the folder only
         if path.exists():
             row = load_row(args.row)
         else:
