@@ -37,7 +37,7 @@ EXIT_RUN_FAILED = 1  # with --strict: the run went wrong (run_problems)
 #: modules that add their own sub-commands: each has ``register(subparsers)``, which adds its
 #: parsers with ``set_defaults(func=handler)``, ``handler(args) -> exit code``; they import
 #: their heavy dependencies inside the handler, so ``vinespray --help`` stays fast
-FEATURE_COMMANDS: tuple[str, ...] = ()
+FEATURE_COMMANDS: tuple[str, ...] = ("vinespray.web.cli",)
 
 
 class _Parser(argparse.ArgumentParser):
