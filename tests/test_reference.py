@@ -1,5 +1,6 @@
 """The lawnmower reference: pattern geometry (hand-worked cases), constant speed, pump state,
-evaluation shapes and hold behaviour, lead-in, thin foliage."""
+evaluation shapes and hold behaviour, lead-in, thin foliage. (The speed profile, the default
+time law, is tested in ``test_timing.py``; here the paper's constant speed unless said.)"""
 
 from __future__ import annotations
 
@@ -12,12 +13,22 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from vinespray.errors import ConfigError
-from vinespray.reference import LawnmowerReference, ReferenceConfig, lawnmower
+from vinespray.reference import LawnmowerReference, ReferenceConfig
+from vinespray.reference import lawnmower as lawnmower_any
 from vinespray.reference.pattern import offset_band, stroke_positions
 from vinespray.row import Row, load_row, make_segment
 
 ROWS = Path(__file__).resolve().parents[1] / "examples" / "rows"
 SHORT_ROW = Path(__file__).resolve().with_name("data") / "short_row.yaml"
+
+
+CONSTANT = ReferenceConfig(timing="constant")
+
+
+def lawnmower(row: Row, **options) -> LawnmowerReference:
+    """The reference with the paper's constant-speed time law unless ``config`` says otherwise."""
+    options.setdefault("config", CONSTANT)
+    return lawnmower_any(row, **options)
 
 
 def one_segment_row(x, lower, upper) -> Row:
@@ -52,8 +63,10 @@ def offset_limits(row: Row, x: np.ndarray, h: float) -> tuple[np.ndarray, np.nda
 
 
 def test_config_defaults_and_validation():
-    cfg = ReferenceConfig()
+    assert ReferenceConfig().spray_width is None  # auto: a run derives it
+    cfg = ReferenceConfig().with_defaults()
     assert (cfg.spray_width, cfg.height_offset, cfg.speed) == (0.25, 0.10, 0.3)
+    assert cfg.timing == "profile" and cfg.max_speed == 0.5
     assert ReferenceConfig(height_offset=0.0).height_offset == 0.0
     for field, value in [
         ("spray_width", 0.0),
@@ -74,9 +87,10 @@ def test_keyword_options_override_config():
     row = load_row(SHORT_ROW)
     base = ReferenceConfig(spray_width=0.2, height_offset=0.05, speed=0.5)
     ref = lawnmower(row, config=base, speed=0.25)
-    assert ref.config == ReferenceConfig(spray_width=0.2, height_offset=0.05, speed=0.25)
+    expected = ReferenceConfig(spray_width=0.2, height_offset=0.05, speed=0.25).with_defaults()
+    assert ref.config == expected
     assert ref.speed == 0.25
-    assert lawnmower(row).config == ReferenceConfig()
+    assert lawnmower_any(row).config == ReferenceConfig().with_defaults()
     with pytest.raises(TypeError):
         lawnmower(row, 0.25)  # type: ignore[misc]
     with pytest.raises(ConfigError, match=r"^start = "):
@@ -378,6 +392,7 @@ EDGE_CFG = ReferenceConfig(
     corner_offset=0.1,
     boundary_speed=0.15,
     speed=0.3,
+    timing="constant",
 )
 
 

@@ -16,7 +16,6 @@ from vinespray.spray import (
     DepositionConfig,
     NozzleConfig,
     SprayInputError,
-    deposit,
     foliage_fraction,
     footprint_radius,
     modulated_flow,
@@ -26,6 +25,16 @@ from vinespray.spray import (
     spray_width_for_overlap,
     stroke_cv,
 )
+from vinespray.spray import deposit as deposit_any
+
+FIXED = DepositionConfig(modulate_flow=False)  # the rated flow: tests of the geometry
+
+
+def deposit(*args: object, **options: object) -> Deposit:
+    """:func:`vinespray.spray.deposit` at the nozzle's rated flow unless a config says else."""
+    options.setdefault("config", FIXED)
+    return deposit_any(*args, **options)  # type: ignore[arg-type]
+
 
 BLOCK = Row((make_segment([0.0, 4.0], [0.0, 0.0], [3.0, 3.0]),))  # foliage everywhere near passes
 Y = 0.0  # canopy plane
@@ -326,7 +335,13 @@ def test_flow_modulation_keeps_the_dose_constant():
         row=BLOCK,
         canopy_y=Y,
         nozzle=nozzle,
-        config=DepositionConfig(modulate_flow=True),
+        config=DepositionConfig(
+            modulate_flow=True,
+            flow_follows="path",
+            min_flow_scale=0.3,
+            max_flow_scale=1.5,
+            valve_time_constant_s=0.0,
+        ),
         reference_speed=0.3,
     )
     fixed = deposit(t, p, d, pump, row=BLOCK, canopy_y=Y, nozzle=nozzle)
@@ -348,9 +363,9 @@ def test_modulated_flow_series_and_clipping():
     q = modulated_flow(t, p, nozzle=nozzle, reference_speed=0.5)
     assert np.allclose(q, nozzle.flow_l_per_min * 0.5)
     still = modulated_flow(t, np.zeros((5, 3)), nozzle=nozzle, reference_speed=0.5)
-    assert np.allclose(still, nozzle.flow_l_per_min * 0.3)
+    assert np.allclose(still, nozzle.flow_l_per_min * 0.2)  # the valve's least opening
     fast = modulated_flow(t, 10.0 * p, nozzle=nozzle, reference_speed=0.5)
-    assert np.allclose(fast, nozzle.flow_l_per_min * 1.5)
+    assert np.allclose(fast, nozzle.flow_l_per_min * 1.0)  # fully open
     boom = modulated_flow(t, np.stack([p, 2 * p], axis=1), nozzle=nozzle, reference_speed=0.5)
     assert boom.shape == (5, 2)
     assert np.allclose(boom[:, 1], nozzle.flow_l_per_min)
@@ -532,7 +547,7 @@ def test_even_spray_width_gives_an_even_lawnmower():
     radius = footprint_radius(nozzle)
     assert stroke_cv(nozzle, spray_width=width) <= 0.05
     assert stroke_cv(nozzle, spray_width=width + 0.005 * radius) > 0.05
-    assert radius < width < 2 * radius
+    assert 0.5 * radius < width < 2 * radius
     # seven parallel passes as one boom through the full deposition model
     t, p, d = straight_pass(x0=0.3, z=0.4, speed=0.3, duration=11.0)
     offsets = np.arange(7) * width

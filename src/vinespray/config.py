@@ -23,6 +23,7 @@ from vinespray.robot.config import RobotConfig
 from vinespray.schema import from_mapping, to_mapping
 from vinespray.sim.config import SimConfig
 from vinespray.spray.deposition import DepositionConfig
+from vinespray.spray.dose import DoseConfig, resolve_reference
 from vinespray.spray.nozzle import NozzleConfig, footprint_radius, reference_for_nozzle
 
 #: The run's default MPC: the paper's bounds, horizon and step, but weighted for coverage rather
@@ -34,9 +35,10 @@ COVERAGE_MPC = MPCConfig(w_track=8000.0, w_accel=(80.0, 2.0, 2.0), w_arm_offset=
 
 
 def default_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
-    """The run's default reference: the edge-covering pattern derived from the nozzle's
-    footprint (:func:`vinespray.spray.reference_for_nozzle`)."""
-    return reference_for_nozzle(nozzle or NozzleConfig())
+    """The run's default reference: every derived field auto (None), resolved from the nozzle,
+    the dose and the limits when the RunConfig is built
+    (:func:`vinespray.spray.dose.resolve_reference`)."""
+    return ReferenceConfig()
 
 
 def paper_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
@@ -45,7 +47,14 @@ def paper_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
     radius."""
     noz = nozzle or NozzleConfig()
     width = reference_for_nozzle(noz).spray_width
-    return ReferenceConfig(spray_width=width, height_offset=round(0.25 * footprint_radius(noz), 4))
+    return ReferenceConfig(
+        spray_width=width,
+        height_offset=round(0.25 * footprint_radius(noz), 4),
+        speed=0.3,
+        timing="constant",
+        end_offset=0.0,
+        lead_out=0.0,
+    )
 
 
 @dataclass(frozen=True)
@@ -68,8 +77,22 @@ class RunConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     nozzle: NozzleConfig = field(default_factory=NozzleConfig)
     deposition: DepositionConfig = field(default_factory=DepositionConfig)
+    dose: DoseConfig = field(default_factory=DoseConfig)
 
     def __post_init__(self) -> None:
+        # ``reference`` holds every field resolved; ``reference_settings`` what was given (None =
+        # auto), which is what is printed and what ``replace`` derives from again
+        settings = getattr(self.reference, "_settings", self.reference)
+        resolved = resolve_reference(
+            settings,
+            nozzle=self.nozzle,
+            dose=self.dose,
+            mpc=self.mpc,
+            base_accel_max=self.sim.base_accel_max,
+            robot=self.robot,
+        )
+        object.__setattr__(resolved, "_settings", settings)
+        object.__setattr__(self, "reference", resolved)
         robot_d = self.robot.sprayer.spray_distance
         if self.nozzle.spray_distance != robot_d:
             raise ConfigError(
@@ -86,8 +109,14 @@ class RunConfig:
                 f"{self.controller.control_rate:g} Hz) into whole physics steps"
             )
 
+    @property
+    def reference_settings(self) -> ReferenceConfig:
+        """The reference as given (auto fields None), before :func:`resolve_reference`."""
+        settings: ReferenceConfig = getattr(self.reference, "_settings", self.reference)
+        return settings
+
     def replace(self, **sections: Any) -> RunConfig:
-        """A copy with whole sections replaced."""
+        """A copy with whole sections replaced (auto reference fields derived again)."""
         return dataclasses.replace(self, **sections)
 
 
@@ -165,4 +194,6 @@ def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
 
 def config_to_yaml(config: RunConfig) -> str:
     """The configuration as YAML text that :func:`load_config` reads back."""
-    return yaml.safe_dump(to_mapping(config), sort_keys=False, default_flow_style=None)
+    data = to_mapping(config)
+    data["reference"] = to_mapping(config.reference_settings)  # auto fields stay null
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None)

@@ -1,7 +1,7 @@
 """The lawnmower reference for the spray frame (paper section 2.1).
 
-``lawnmower(row, ...)`` builds the path over the foliage band (:mod:`.pattern`) and gives it a
-constant-speed time parametrisation (:mod:`.trajectory`)::
+``lawnmower(row, ...)`` builds the path over the foliage band (:mod:`.pattern`) and times it
+(:mod:`.trajectory`): as fast as the limits allow (:mod:`.timing`) or at a constant speed::
 
     ref = lawnmower(row, spray_width=0.25, height_offset=0.1, speed=0.3, start=None)
     ref.window(t0, n, dt)  # (n, 2) [m] the MPC's y_ref
@@ -17,6 +17,7 @@ from typing import Any
 from vinespray.errors import ConfigError
 from vinespray.reference.config import ReferenceConfig
 from vinespray.reference.pattern import SprayPath, lawnmower_path
+from vinespray.reference.timing import PathLimits, SpeedProfile, speed_profile
 from vinespray.reference.trajectory import LawnmowerReference
 from vinespray.row.model import Row
 from vinespray.schema import require
@@ -61,8 +62,19 @@ def lawnmower(
     }
     if overrides:
         cfg = dataclasses.replace(cfg, **overrides)
+    cfg = cfg.with_defaults()
     path = lawnmower_path(row, cfg, start=_start_point(start))
-    return LawnmowerReference(path, speed=cfg.speed, config=cfg)
+    limits = cfg.limits if cfg.timing == "profile" else None
+    return LawnmowerReference(path, speed=float(cfg.speed or 0.0), config=cfg, limits=limits)
 
 
-__all__ = ["LawnmowerReference", "ReferenceConfig", "SprayPath", "lawnmower", "lawnmower_path"]
+__all__ = [
+    "LawnmowerReference",
+    "PathLimits",
+    "ReferenceConfig",
+    "SpeedProfile",
+    "SprayPath",
+    "lawnmower",
+    "lawnmower_path",
+    "speed_profile",
+]

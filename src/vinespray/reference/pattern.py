@@ -28,7 +28,8 @@ segment's first stroke goes up, upper-left when it goes down): along the ``bound
 band from ``start + corner_offset`` to ``end - corner_offset``, with a vertex in each of the four
 corners ``corner_offset`` inside both the end and the boundary (clamped to mid-band where the
 foliage is thinner, and to the segment's middle where it is shorter than twice the offset). Its
-edges carry ``speed_scale = boundary_speed / speed``. With ``lead_out`` a last, level edge leads
+edges carry ``speed_scale = boundary_speed / speed`` (``speed``: the path's top speed with the
+profile timing). With ``lead_out`` a last, level edge leads
 from the last stroke's end to ``lead_out`` past the row's end (pump off, like a gap crossing).
 """
 
@@ -70,6 +71,12 @@ class OffsetBand:
     def upper_at(self, x: FloatArray) -> FloatArray:
         """[m] offset upper boundary at ``x``, same shape."""
         return np.interp(x, self.x, self.upper)
+
+
+def _num(value: float | None) -> float:
+    """A resolved setting (:meth:`ReferenceConfig.with_defaults` leaves none at None)."""
+    assert value is not None
+    return float(value)
 
 
 def offset_band(segment: Segment, height_offset: float) -> OffsetBand:
@@ -117,9 +124,9 @@ def stroke_positions(
 def boundary_loop(segment: Segment, config: ReferenceConfig, *, from_top: bool) -> FloatArray:
     """Vertices ``(K, 2)`` [m] of the pass around one segment (see the module docstring),
     closed: it starts and ends in the upper-left corner if ``from_top``, else the lower-left."""
-    x0, x1 = _inset(segment, config.corner_offset)
-    band = offset_band(segment, config.boundary_offset)
-    corner = offset_band(segment, config.corner_offset)
+    x0, x1 = _inset(segment, _num(config.corner_offset))
+    band = offset_band(segment, _num(config.boundary_offset))
+    corner = offset_band(segment, _num(config.corner_offset))
     inner = band.x[(band.x > x0 + MERGE_DISTANCE) & (band.x < x1 - MERGE_DISTANCE)]
     xs = np.concatenate(([x0], inner, [x1]))
     bottom = np.column_stack([xs, band.lower_at(xs)])
@@ -140,8 +147,8 @@ def segment_vertices(
     """Vertices ``(K, 2)`` [m] of the pattern over one segment, which of its ``K - 1`` edges
     belong to the boundary pass, and whether its last stroke went up. ``first_up``: the first
     stroke goes from the offset lower to the upper boundary."""
-    band = offset_band(segment, config.height_offset)
-    xs = stroke_positions(segment, config.spray_width, end_offset=config.end_offset)
+    band = offset_band(segment, _num(config.height_offset))
+    xs = stroke_positions(segment, _num(config.spray_width), end_offset=_num(config.end_offset))
     z_low, z_high = band.lower_at(xs), band.upper_at(xs)
     pieces: list[FloatArray] = []
     if config.boundary_pass:
@@ -200,6 +207,7 @@ def lawnmower_path(
 ) -> SprayPath:
     """The lawnmower path over ``row`` (see the module docstring), optionally from ``start``
     ``(x, z)`` [m]."""
+    config = config.with_defaults()
     pieces: list[FloatArray] = []
     seg_of_edge: list[NDArray[np.intp]] = []
     loop_edge: list[NDArray[np.bool_]] = []
@@ -215,17 +223,19 @@ def lawnmower_path(
         seg_of_edge.append(np.full(len(verts) - 1, i, dtype=np.intp))
         loop_edge.append(on_loop)
         up = not last_up
-    if config.lead_out > 0.0:
+    lead_out = _num(config.lead_out)
+    if lead_out > 0.0:
         last = pieces[-1][-1]
-        pieces.append(np.array([[row.end + config.lead_out, last[1]]]))
+        pieces.append(np.array([[row.end + lead_out, last[1]]]))
         seg_of_edge.append(np.array([GAP], dtype=np.intp))
         loop_edge.append(np.zeros(1, dtype=bool))
     all_vertices = np.concatenate(pieces)
     keep_v, keep_e = _kept_edges(all_vertices)
     vertices = all_vertices[keep_v]
     segment_of_edge = np.concatenate(seg_of_edge)[keep_e]
+    path_speed = config.path_speed if config.timing == "profile" else float(config.speed or 0.0)
     scale = np.where(
-        np.concatenate(loop_edge)[keep_e], config.boundary_speed_or_speed / config.speed, 1.0
+        np.concatenate(loop_edge)[keep_e], config.boundary_speed_or_speed / path_speed, 1.0
     )
     pump_on_edge = segment_of_edge != GAP
     for arr in (vertices, segment_of_edge, pump_on_edge, scale):

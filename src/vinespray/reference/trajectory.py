@@ -1,10 +1,13 @@
 """Time parametrisation of a spray path, evaluated fast (MPC reference).
 
-The spray frame moves along each edge at a constant speed: the reference speed times the edge's
-``speed_scale`` (1 on the paper's plain lawnmower, so one speed along the whole path), and the
-time at each vertex is the sum of the edge times before it. Vertex times may also be given
-outright (a baseline that times the same path for a base at constant speed). Every query is a
-vectorised ``np.interp`` or ``np.searchsorted`` on arrays computed once, so it costs
+Three time laws: with ``limits`` (:class:`~vinespray.reference.timing.PathLimits`) the spray
+frame moves as fast as they allow (:func:`~vinespray.reference.timing.speed_profile`; each
+edge's cap is ``limits.max_speed`` times its ``speed_scale``); without, it moves along each edge
+at a constant speed, the reference speed times the edge's ``speed_scale`` (the paper's plain
+lawnmower: one speed along the whole path); or vertex times are given outright (a baseline that
+times the same path for a base at constant speed). Positions are linear in time between the
+vertices, and between the samples of the speed profile's accelerating and braking parts. Every
+query is a vectorised ``np.interp`` or ``np.searchsorted`` on arrays computed once, so it costs
 microseconds per call.
 
 Outside ``[0, duration]`` the reference holds still: before 0 at the first vertex, after the
@@ -18,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vinespray.reference.config import ReferenceConfig
 from vinespray.reference.pattern import SprayPath
+from vinespray.reference.timing import PathLimits, speed_profile
 from vinespray.schema import require
 
 FloatArray = NDArray[np.float64]
@@ -38,7 +42,8 @@ class LawnmowerReference:
 
     Edge ``i`` covers the times ``[times[i], times[i+1])``; at ``t = duration`` the last edge.
     ``times`` ``(M,)`` [s], when given, replaces the timing from the speeds: it must start at 0
-    and increase strictly.
+    and increase strictly. ``limits``, when given (and no ``times``), times the path with the
+    speed profile (module doc); ``speed`` stays the dose speed.
     """
 
     def __init__(
@@ -48,6 +53,7 @@ class LawnmowerReference:
         speed: float,
         config: ReferenceConfig | None = None,
         times: ArrayLike | None = None,
+        limits: PathLimits | None = None,
     ) -> None:
         require(bool(np.isfinite(speed)) and speed > 0.0, "speed", speed, "must be positive")
         vertices = np.array(path.vertices, dtype=float)
@@ -69,6 +75,19 @@ class LawnmowerReference:
         for name in ("pump_on_edge", "segment_of_edge"):
             shape = np.shape(getattr(path, name))
             require(shape == edge_length.shape, f"{name}.shape", shape, "expected (M-1,)")
+        dense: tuple[FloatArray, FloatArray] | None = None
+        if times is None and limits is not None:
+            profile = speed_profile(
+                vertices,
+                limits,
+                edge_cap=None if path.speed_scale is None else np.asarray(path.speed_scale),
+            )
+            times = profile.vertex_times
+            cum = np.concatenate([[0.0], np.cumsum(edge_length)])
+            dense = (profile.t, profile.s)
+            self.peak_speed: FloatArray | None = profile.peak_speed
+        else:
+            self.peak_speed = None
         if times is None:
             scale = (
                 np.ones(edge_length.shape)
@@ -100,10 +119,20 @@ class LawnmowerReference:
         self.segment_of_edge = np.array(path.segment_of_edge, dtype=np.intp)
         self.length = float(np.sum(edge_length))
         self.duration = float(times[-1])
-        # per edge [m/s], along the edge
-        self._edge_velocity = edges / np.diff(times)[:, None]
-        self._x = np.ascontiguousarray(vertices[:, 0])
-        self._z = np.ascontiguousarray(vertices[:, 1])
+        if dense is None:
+            self._t = times
+            self._x = np.ascontiguousarray(vertices[:, 0])
+            self._z = np.ascontiguousarray(vertices[:, 1])
+        else:
+            # samples of the profile: arc length -> position on the polyline
+            self._t = dense[0]
+            self._x = np.interp(dense[1], cum, vertices[:, 0])
+            self._z = np.interp(dense[1], cum, vertices[:, 1])
+        # per sample interval [m/s]
+        self._velocity = (
+            np.column_stack([np.diff(self._x), np.diff(self._z)]) / np.diff(self._t)[:, None]
+        )
+        self._last_sample = self._t.size - 2
         self._window_offsets: dict[tuple[int, float], FloatArray] = {}  # (n, dt) -> dt * (1..n)
         self._last_edge = vertices.shape[0] - 2
         for arr in (self.vertices, self.times, self.pump_on_edge, self.segment_of_edge):
@@ -126,15 +155,17 @@ class LawnmowerReference:
         for an array (e.g. ``(K, 2)``). Holds the first/last vertex outside ``[0, duration]``."""
         ts = np.asarray(t, dtype=float)
         out = np.empty((*ts.shape, 2))
-        out[..., 0] = np.interp(ts, self.times, self._x)
-        out[..., 1] = np.interp(ts, self.times, self._z)
+        out[..., 0] = np.interp(ts, self._t, self._x)
+        out[..., 1] = np.interp(ts, self._t, self._z)
         return out
 
     def velocity(self, t: ArrayLike) -> FloatArray:
         """[m/s] ``[v_Sx, v_Sz]`` at time ``t`` [s], shapes as :meth:`position`; the velocity of
-        the active edge, zero outside ``[0, duration]``, NaN for NaN times."""
+        the active edge (of the active sample interval with the speed profile), zero outside
+        ``[0, duration]``, NaN for NaN times."""
         ts = np.asarray(t, dtype=float)
-        out = self._edge_velocity[self.edge_index(ts)]
+        k = np.clip(np.searchsorted(self._t, ts, side="right") - 1, 0, self._last_sample)
+        out = self._velocity[k]
         inside = (ts >= 0.0) & (ts <= self.duration)  # False for NaN
         if not inside.all():
             held = np.where(np.isnan(ts), np.nan, 0.0)[..., None]
@@ -158,6 +189,6 @@ class LawnmowerReference:
             self._window_offsets[key] = offsets
         ts = offsets + t0
         out = np.empty((n, 2))
-        out[:, 0] = np.interp(ts, self.times, self._x)
-        out[:, 1] = np.interp(ts, self.times, self._z)
+        out[:, 0] = np.interp(ts, self._t, self._x)
+        out[:, 1] = np.interp(ts, self._t, self._z)
         return out

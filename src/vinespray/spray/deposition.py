@@ -31,6 +31,7 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -40,6 +41,7 @@ from vinespray.schema import require
 from vinespray.spray.flow import (
     MAX_FLOW_SCALE,
     MIN_FLOW_SCALE,
+    VALVE_TIME_CONSTANT,
     PumpSignal,
     SprayInputError,
     modulated_flow,
@@ -68,9 +70,14 @@ class DepositionConfig:
     margin_z: float = 0.5  # [m] grid above the highest foliage (the grid starts at the ground)
     substep_cells: float = 0.5  # [cells] the footprint moves at most this far per sub-step
     mask_subsamples: int = 8  # [-] sub-columns per cell for the fractional foliage mask
-    modulate_flow: bool = False  # scale the flow with the spray frame's speed (variable rate)
-    min_flow_scale: float = MIN_FLOW_SCALE  # [-] lower clip of the flow scale
-    max_flow_scale: float = MAX_FLOW_SCALE  # [-] upper clip of the flow scale
+    modulate_flow: bool = True  # the flow follows the spray frame's speed (constant dose per area)
+    min_flow_scale: float = MIN_FLOW_SCALE  # [-] the valve's least flow, share of the rated flow
+    max_flow_scale: float = MAX_FLOW_SCALE  # [-] the valve's most flow, share of the rated flow
+    valve_time_constant_s: float = VALVE_TIME_CONSTANT  # [s] the flow's lag behind its command
+    #: "stroke": the flow follows the speed along the strokes (z), the rate at which the swath
+    #: sweeps new foliage, so turnarounds and joins (which sweep none) run at the valve's minimum;
+    #: "path": the speed along the path
+    flow_follows: Literal["path", "stroke"] = "stroke"
 
     def __post_init__(self) -> None:
         require(
@@ -99,6 +106,12 @@ class DepositionConfig:
             "min_flow_scale",
             self.min_flow_scale,
             "must be a finite number > 0",
+        )
+        require(
+            _finite(self.valve_time_constant_s) and self.valve_time_constant_s >= 0,
+            "valve_time_constant_s",
+            self.valve_time_constant_s,
+            "must be a finite number >= 0 [s]",
         )
         require(
             _finite(self.max_flow_scale) and self.max_flow_scale >= self.min_flow_scale,
@@ -623,6 +636,8 @@ def deposit(
                 reference_speed=reference_speed,
                 min_scale=config.min_flow_scale,
                 max_scale=config.max_flow_scale,
+                time_constant=config.valve_time_constant_s,
+                along=config.flow_follows,
             )
             / nozzle.flow_l_per_min
         )

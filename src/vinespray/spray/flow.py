@@ -6,13 +6,16 @@ ends the run), and the pump counts as off before ``t[0]``. Each switch-on reache
 delays make empty are dropped, overlapping ones merge). The flow then follows that delayed state
 with a first-order lag of time constant ``flow_time_constant_s`` (0: a step). The flow is
 ``flow_l_per_min * scale(t) * e(t)`` with ``e`` in ``[0, 1]`` the lagged pump state and ``scale``
-an optional flow-scale series (variable-rate nozzle), linear between samples.
+an optional flow-scale series, linear between samples: the valve's opening as a share of the
+rated flow, which follows the spray frame's speed (:func:`modulated_flow`) within the valve's
+range and with its own time constant, so the dose per area stays constant.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,13 +25,16 @@ from vinespray.spray.nozzle import NozzleConfig
 
 FloatArray = NDArray[np.float64]
 
-MIN_FLOW_SCALE = 0.3
-"""Default lower clip of the speed-modulated flow scale: a 3.3:1 turndown, the working range
-variable-rate (PWM) nozzles are commonly run in; a pressure-regulated hydraulic nozzle (flow ~
-sqrt(pressure)) would need 0.09x its pressure and lose its spray angle."""
-MAX_FLOW_SCALE = 1.5
-"""Default upper clip: 1.5x flow is 2.25x pressure for a hydraulic nozzle, e.g. 5 -> 11 bar, the
-top of the usual operating range of hollow-cone orchard nozzles."""
+MIN_FLOW_SCALE = 0.2
+"""Default lower clip of the speed-modulated flow, a share of the nozzle's rated flow: a PWM
+valve in front of the nozzle works from about 20 % duty (5:1 turndown) at an unchanged
+pressure and droplet size; a pressure-regulated hydraulic nozzle (flow ~ sqrt(pressure)) would
+need 0.04x its pressure and lose its spray angle."""
+MAX_FLOW_SCALE = 1.0
+"""Default upper clip: the valve fully open, the nozzle's rated flow."""
+VALVE_TIME_CONSTANT = 0.1
+"""[s] default first-order time constant of the flow following its command: a PWM valve at 10 Hz
+changes its mean flow within about one period."""
 
 
 class SprayInputError(VinesprayError, ValueError):
@@ -142,6 +148,25 @@ def nozzle_flow(
     return nozzle.flow_l_per_min * sig.value(np.asarray(t if t_eval is None else t_eval))
 
 
+def first_order_lag(t: ArrayLike, u: ArrayLike, *, tau: float) -> FloatArray:
+    """``y`` following ``u`` (K,) or (K, N) at times ``t`` (K,) [s] with ``tau * dy/dt = u - y``,
+    ``y[0] = u[0]``, ``u`` linear between samples (exact for that input); ``tau = 0``: ``u``."""
+    us = np.asarray(u, dtype=float)
+    if tau <= 0.0 or us.shape[0] < 2:
+        return us.copy()
+    dt = np.diff(np.asarray(t, dtype=float))
+    a = np.exp(-dt / tau)
+    # exact response to a ramp from u[k] to u[k+1] over dt: y' = a y + (1 - a) u1 - b (u1 - u0)
+    b = (tau / dt) * (1.0 - a) - a
+    y = np.empty_like(us)
+    y[0] = us[0]
+    shape = (-1,) + (1,) * (us.ndim - 1)
+    a, b = a.reshape(shape), b.reshape(shape)
+    for k in range(dt.size):
+        y[k + 1] = a[k] * y[k] + (1.0 - a[k]) * us[k + 1] - b[k] * (us[k + 1] - us[k])
+    return y
+
+
 def modulated_flow(
     t: ArrayLike,
     p_world_spray: ArrayLike,
@@ -150,13 +175,19 @@ def modulated_flow(
     reference_speed: float,
     min_scale: float = MIN_FLOW_SCALE,
     max_scale: float = MAX_FLOW_SCALE,
+    time_constant: float = 0.0,
+    along: Literal["path", "stroke"] = "path",
 ) -> FloatArray:
-    """[L/min] commanded flow that keeps the dose per area constant as the spray frame's speed
-    varies: ``flow * clip(speed / reference_speed, min_scale, max_scale)``.
+    """[L/min] flow that keeps the dose per area constant as the spray frame's speed varies:
+    the command ``flow * clip(speed / reference_speed, min_scale, max_scale)`` (``flow`` the
+    nozzle's rated flow, ``reference_speed`` [m/s] the speed at which it lays the target dose),
+    followed with a first-order lag of ``time_constant`` [s] (the valve's).
 
     ``t`` (K,) [s]; ``p_world_spray`` (K, 3) or (K, N, 3) [m] for N nozzles; the speed [m/s] is
     the spray frame's speed in the canopy plane (x and z, from second-order finite differences,
-    ``numpy.gradient`` on the possibly non-uniform ``t``). Returns shape (K,) or (K, N).
+    ``numpy.gradient`` on the possibly non-uniform ``t``), with ``along = "stroke"`` only its z
+    component (the vertical strokes: the rate at which the swath sweeps new foliage). Returns
+    shape (K,) or (K, N).
     """
     ts = np.asarray(t, dtype=float)
     p = np.asarray(p_world_spray, dtype=float)
@@ -171,5 +202,6 @@ def modulated_flow(
     if ts.size < 2:
         return np.full(p.shape[:-1], nozzle.flow_l_per_min * min_scale)
     v = np.gradient(p[..., [0, 2]], ts, axis=0)
-    speed = np.linalg.norm(v, axis=-1)
-    return nozzle.flow_l_per_min * np.clip(speed / reference_speed, min_scale, max_scale)
+    speed = np.linalg.norm(v, axis=-1) if along == "path" else np.abs(v[..., 1])
+    command = np.clip(speed / reference_speed, min_scale, max_scale)
+    return nozzle.flow_l_per_min * first_order_lag(ts, command, tau=time_constant)

@@ -27,19 +27,34 @@ Defaults and where they come from
   diameter there (an 80 deg cone 0.59 m), so less spray passes the foliage's edges. Measured
   with the bundled rows (``vinespray compare``): at 99 % coverage an 80 deg cone wastes about
   14-16 %, a 60 deg cone 10-12 %, at about 1.35x the path length.
-- ``flow_l_per_min = 0.6``: the small ATR sizes deliver roughly 0.4-1.0 L/min at 5-10 bar
-  (the larger sizes more: sprayers101.com's nozzle-table article reads 1.83 L/min for a red ATR
-  at 9 bar); 0.6 L/min sits in the small-size range a battery pump on a robot can feed.
-- ``profile = "hollow_cone"`` with ``ring_radius = 0.7``, ``ring_width = 0.15``: an annular
-  pattern as reported for hollow-cone nozzles on patternators (e.g. Tamagnone, Balsari, Marucco,
-  2014, on 60 hollow-cone nozzle models at 5 bar); the ring's radius and width are assumed shape
-  parameters, not measured values.
+- ``flow_l_per_min = 0.2``: chosen for the default dose (200 L/ha LWA = 20 mL/m^2,
+  :mod:`vinespray.spray.dose`) so that the flow valve works mid-range: strokes 0.147 m apart at
+  0.45 m/s (the strokes' speed, 0.9x the 0.5 m/s cap) take 0.079 L/min, 40 % of 0.2 L/min,
+  near the geometric middle (45 %) of the range of a PWM valve from
+  ``DepositionConfig.min_flow_scale`` = 20 % to 100 % of the rated flow; the valve follows the
+  speed down to 0.23 m/s. 0.2 L/min at 3 bar
+  is the ISO 10625 size 005 (size 01 = 0.4 L/min); the small ATR sizes deliver roughly
+  0.4-1.0 L/min at 5-10 bar, more than this dose needs at the cap.
+- ``profile = "gaussian"`` with ``gaussian_sigma = 0.3``: the dose falls off from the axis to the
+  cone's edge, as for full-cone and most patternator-measured single-nozzle patterns; the narrow
+  sigma (0.06 m on the canopy) keeps the spray that passes the foliage's edges small (measured
+  on the bundled rows, ``vinespray run``: sigma 0.5 wastes 16-18 % at 99 % coverage, 0.35 about
+  13 %, 0.3 about 10 %, at 1.0x, 1.4x and 1.5x the row time of 0.5). The hollow-cone ring
+  (``"hollow_cone"``, ``ring_radius = 0.7``, ``ring_width = 0.15``: an annular pattern as
+  reported for hollow-cone nozzles on patternators, e.g. Tamagnone, Balsari, Marucco, 2014, on
+  60 hollow-cone nozzle models at 5 bar; assumed shape parameters, not measured) evens out only
+  with strokes at most 0.55 R apart (0.11 m, :func:`spray_width_for_overlap`), which makes the
+  path 1.3x as long as the default's.
 - ``spray_distance = 0.35 m``: the spray frame of the paper's robot lies 0.35 m from the nozzle
   along the spray direction (``vinespray.robot.SprayerConfig``); the 60 deg cone then wets a disc
   of 0.40 m diameter on the canopy. A run configuration requires both to agree.
 - Pump timing (``pump_on_delay_s = 0.15``, ``pump_off_delay_s = 0.10``,
   ``flow_time_constant_s = 0.05``): assumed values for a small on/off pump and hose (the paper
   switches the pump from a microcontroller and gives no timing); set them from a measurement.
+- Droplet sizes (``droplet_dv50_um = 150``, ``droplet_gsd = 1.6``, a log-normal volume
+  distribution): an assumed fine spray, typical of small cone tips at 3-5 bar; used only by the
+  virtual water-sensitive-paper cards (:mod:`vinespray.spray.agronomy`). Set them from the
+  nozzle's data sheet.
 - ``max_throw = 2.0 m``: spray that would land farther than this from the nozzle is counted as
   lost (it would drift or fall); it also bounds the work for grazing nozzle angles.
 """
@@ -69,17 +84,19 @@ def _finite(value: float) -> bool:
 class NozzleConfig:
     """One spray nozzle and its pump (defaults and their sources: see the module docstring)."""
 
-    flow_l_per_min: float = 0.6  # [L/min] flow with the pump fully on, at the rated pressure
+    flow_l_per_min: float = 0.2  # [L/min] rated flow (valve fully open, at the rated pressure)
     spray_angle_deg: float = 60.0  # [deg] full cone angle
     spray_distance: float = 0.35  # [m] nozzle to spray frame along the spray direction
-    profile: Profile = "hollow_cone"  # deposition profile across the cone
-    gaussian_sigma: float = 0.5  # [-] "gaussian": sigma relative to the footprint radius
+    profile: Profile = "gaussian"  # deposition profile across the cone
+    gaussian_sigma: float = 0.3  # [-] "gaussian": sigma relative to the footprint radius
     ring_radius: float = 0.7  # [-] "hollow_cone": ring centre relative to the footprint radius
     ring_width: float = 0.15  # [-] "hollow_cone": ring sigma relative to the footprint radius
     pump_on_delay_s: float = 0.15  # [s] commanded on -> liquid starts leaving the nozzle
     pump_off_delay_s: float = 0.10  # [s] commanded off -> flow starts to stop
     flow_time_constant_s: float = 0.05  # [s] first-order rise/fall of the flow (0 = a step)
     max_throw: float = 2.0  # [m] spray landing farther than this from the nozzle is lost
+    droplet_dv50_um: float = 150.0  # [µm] volume median droplet diameter (water-sensitive cards)
+    droplet_gsd: float = 1.6  # [-] geometric standard deviation of the droplet sizes (by volume)
 
     def __post_init__(self) -> None:
         require(
@@ -127,6 +144,18 @@ class NozzleConfig:
         for name in ("pump_on_delay_s", "pump_off_delay_s", "flow_time_constant_s"):
             value = getattr(self, name)
             require(_finite(value) and value >= 0, name, value, "must be a finite number >= 0 [s]")
+        require(
+            _finite(self.droplet_dv50_um) and self.droplet_dv50_um > 0,
+            "droplet_dv50_um",
+            self.droplet_dv50_um,
+            "must be a finite number > 0 [µm]",
+        )
+        require(
+            _finite(self.droplet_gsd) and self.droplet_gsd >= 1,
+            "droplet_gsd",
+            self.droplet_gsd,
+            "must be a finite number >= 1",
+        )
         require(
             _finite(self.max_throw) and self.max_throw > 0,
             "max_throw",
@@ -273,11 +302,12 @@ def spray_width_for_overlap(
     return best
 
 
-#: Offsets of the edge-covering reference as shares of the footprint radius ``R`` (see
-#: :func:`reference_for_nozzle`), chosen by sweeping them on the bundled rows with the closed loop
-#: (kinematic plant) for coverage >= 99 % at the least waste: the boundary pass 0.75 R inside the
-#: upper and lower boundaries and 0.6 R inside the segment ends and corners, the strokes turning
-#: 0.85 R inside the boundaries and starting 0.3 R inside the ends.
+#: Offsets of the edge-covering reference with the boundary pass (an option since the default
+#: turned it off: it drives the base backwards) as shares of the footprint radius ``R``, chosen
+#: by sweeping them on the bundled rows with the closed loop (kinematic plant, the hollow-cone
+#: nozzle) for coverage >= 99 % at the least waste: the boundary pass 0.75 R inside the upper and
+#: lower boundaries and 0.6 R inside the segment ends and corners, the strokes turning 0.85 R
+#: inside the boundaries and starting 0.3 R inside the ends.
 EDGE_OFFSETS_PER_RADIUS = {
     "boundary_offset": 0.75,
     "corner_offset": 0.6,
@@ -289,16 +319,23 @@ BOUNDARY_SPEED_SHARE = 2.0 / 3.0
 
 
 def reference_for_nozzle(
-    nozzle: NozzleConfig, *, speed: float = 0.3, offset_scale: float = 1.0
+    nozzle: NozzleConfig,
+    *,
+    speed: float | None = None,
+    offset_scale: float = 1.0,
+    boundary_pass: bool = False,
 ) -> ReferenceConfig:
-    """The edge-covering reference for ``nozzle``: strokes ``spray_width_for_overlap(nozzle)``
-    apart (rounded down to the millimetre), a boundary pass, and every offset the share
-    :data:`EDGE_OFFSETS_PER_RADIUS` of the footprint radius times ``offset_scale`` [-].
+    """The reference's stroke spacing and offsets for ``nozzle``: strokes
+    ``spray_width_for_overlap(nozzle)`` apart (rounded down to the millimetre), every offset its
+    share of the footprint radius times ``offset_scale`` [-] (without the boundary pass
+    :data:`vinespray.spray.dose.STROKE_OFFSETS_PER_RADIUS`, with it
+    :data:`EDGE_OFFSETS_PER_RADIUS`), a lead-out of one footprint radius past the row's end.
 
-    ``speed`` [m/s] is the path speed; the boundary pass runs at
-    :data:`BOUNDARY_SPEED_SHARE` of it. The path leads out one footprint radius past the row's
-    end, so the spray frame comes to rest where its spray misses the foliage.
+    ``speed`` [m/s] is the dose speed (None: auto, from the dose); the boundary pass runs at
+    :data:`BOUNDARY_SPEED_SHARE` of the path speed.
     """
+    from vinespray.spray.dose import STROKE_OFFSETS_PER_RADIUS
+
     require(
         math.isfinite(offset_scale) and offset_scale >= 0.0,
         "offset_scale",
@@ -306,16 +343,15 @@ def reference_for_nozzle(
         "must be a finite number >= 0",
     )
     radius = footprint_radius(nozzle)
-    offsets = {
-        name: round(share * radius * offset_scale, 4)
-        for name, share in EDGE_OFFSETS_PER_RADIUS.items()
+    shares = EDGE_OFFSETS_PER_RADIUS if boundary_pass else STROKE_OFFSETS_PER_RADIUS
+    offsets: dict[str, Any] = {
+        name: round(share * radius * offset_scale, 4) for name, share in shares.items()
     }
-    width = math.floor(spray_width_for_overlap(nozzle) * 1000.0) / 1000.0
+    width = math.floor(spray_width_for_overlap(nozzle) * 1000.0 + 1e-9) / 1000.0
     return ReferenceConfig(
         spray_width=width,
-        speed=speed,
-        boundary_pass=True,
-        boundary_speed=round(BOUNDARY_SPEED_SHARE * speed, 6),
+        speed=speed,  # type: ignore[arg-type]  # None: auto
+        boundary_pass=boundary_pass,
         lead_out=round(radius, 3),
         **offsets,
     )
