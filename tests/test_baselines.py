@@ -13,7 +13,7 @@ from vinespray.errors import ConfigError
 from vinespray.mpc import MPCConfig
 from vinespray.reference import ReferenceConfig, lawnmower
 from vinespray.row import Row, make_segment
-from vinespray.spray import NozzleConfig, deposit, nominal_dose, spray_metrics
+from vinespray.spray import DepositionConfig, NozzleConfig, deposit, nominal_dose, spray_metrics
 from vinespray.spray.baselines import (
     ArmRange,
     ConstantSpeedPlanner,
@@ -25,6 +25,8 @@ from vinespray.spray.baselines import (
     max_constant_speed,
     waiting_reference,
 )
+
+RATED = DepositionConfig(modulate_flow=False)  # booms spray at the rated flow
 
 INSTANT = NozzleConfig(pump_on_delay_s=0.0, pump_off_delay_s=0.0, flow_time_constant_s=0.0)
 
@@ -49,7 +51,7 @@ def test_boom_speed_gives_the_nominal_dose():
     heights = boom_heights(row, spacing=0.111)
     run = boom_run(row, heights=heights, speed=0.3, canopy_y=0.0, sensing=False, lead=0.0)
     dep = deposit(run.t, run.p_world_spray, run.d_world_spray, run.pump_on, row=row,
-                  canopy_y=0.0, nozzle=INSTANT)  # fmt: skip
+                  canopy_y=0.0, nozzle=INSTANT, config=RATED)  # fmt: skip
     m = spray_metrics(dep, reference_speed=0.3, spray_width=float(np.diff(heights)[0]))
     core = dep.dose[np.ix_((dep.z > 0.8) & (dep.z < 2.2), (dep.x > 2.0) & (dep.x < 4.0))]
     assert np.mean(core) == pytest.approx(m.nominal_dose_l_per_m2, rel=0.01)
@@ -85,7 +87,7 @@ def test_canopy_sensing_boom_sprays_nothing_in_gaps():
     assert run.pump_on[(x > 0.6) & (x < 1.4)].all()  # every nozzle over the foliage: on
     # nothing lands in the gap beyond the footprints' reach of the segment ends
     dep = deposit(run.t, run.p_world_spray, run.d_world_spray, run.pump_on, row=row,
-                  canopy_y=0.0, nozzle=INSTANT)  # fmt: skip
+                  canopy_y=0.0, nozzle=INSTANT, config=RATED)  # fmt: skip
     reach = 0.35 * math.tan(math.radians(30.0))
     far = (dep.x > 1.5 + reach + 0.02) & (dep.x < 3.0 - reach - 0.02)
     assert dep.dose[:, far].max() == 0.0
@@ -110,8 +112,8 @@ def test_sensing_boom_switches_by_nozzle_height_and_looks_ahead():
 
 
 def plain_reference(row: Row):
-    return lawnmower(row, config=ReferenceConfig(spray_width=0.1, height_offset=0.05),
-                     start=(row.start - 0.3, 1.0))  # fmt: skip
+    cfg = ReferenceConfig(spray_width=0.1, height_offset=0.05, speed=0.3, timing="constant")
+    return lawnmower(row, config=cfg, start=(row.start - 0.3, 1.0))
 
 
 def test_waiting_reference_cuts_gap_edges_at_the_segment_ends():

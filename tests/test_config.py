@@ -126,11 +126,12 @@ def test_reference_defaults_follow_the_configured_nozzle() -> None:
 
     wide = NozzleConfig(spray_angle_deg=80.0)
     cfg = config_from_mapping({"nozzle": {"spray_angle_deg": 80.0}})
-    assert cfg.reference == default_reference(wide)
+    assert cfg.reference == RunConfig(nozzle=wide).reference  # auto fields derived for it
+    assert cfg.reference_settings == default_reference(wide)  # ... and kept auto
     assert cfg.reference != RunConfig().reference
     # a field given explicitly wins over the derived one
     cfg = config_from_mapping({"nozzle": {"spray_angle_deg": 80.0}, "reference": {"speed": 0.2}})
     assert cfg.reference.speed == 0.2
-    assert cfg.reference.spray_width == default_reference(wide).spray_width
+    assert cfg.reference.spray_width == RunConfig(nozzle=wide).reference.spray_width
     paper = config_from_mapping({"preset": "paper", "nozzle": {"spray_angle_deg": 80.0}})
-    assert paper.reference == paper_reference(wide)
+    assert paper.reference_settings == paper_reference(wide)

@@ -99,7 +99,7 @@ def test_nozzle_too_small_or_too_large_is_warned():
     small = NozzleConfig(flow_l_per_min=0.05)
     resolved = resolve_reference(ref, nozzle=small, dose=dose, warn=False)
     (msg,) = dose_warnings(ref, resolved, nozzle=small, dose=dose)
-    assert "slower than reference.max_speed" in msg
+    assert "slower than the strokes could run" in msg
     large = NozzleConfig(flow_l_per_min=1.5)
     resolved = resolve_reference(ref, nozzle=large, dose=dose, warn=False)
     (msg,) = dose_warnings(ref, resolved, nozzle=large, dose=dose)

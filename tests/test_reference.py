@@ -22,7 +22,7 @@ ROWS = Path(__file__).resolve().parents[1] / "examples" / "rows"
 SHORT_ROW = Path(__file__).resolve().with_name("data") / "short_row.yaml"
 
 
-CONSTANT = ReferenceConfig(timing="constant")
+CONSTANT = ReferenceConfig(timing="constant", max_speed=10.0)  # no cap below the speeds tested
 
 
 def lawnmower(row: Row, **options) -> LawnmowerReference:
@@ -393,6 +393,7 @@ EDGE_CFG = ReferenceConfig(
     boundary_speed=0.15,
     speed=0.3,
     timing="constant",
+    max_speed=10.0,
 )
 
 

@@ -49,9 +49,9 @@ def check_row(row: Row, config: RunConfig) -> list[str]:
                 f"({ref.spray_width} m): strokes only at its two ends"
             )
     horizon_s = mpc.horizon * mpc.dt
-    if row.length / ref.speed < horizon_s:
+    if row.length / ref.path_speed < horizon_s:
         warnings.append(
             f"{where}the row ({row.length:.2f} m) takes less than the MPC horizon "
-            f"({horizon_s:.1f} s) at {ref.speed} m/s: the plan holds the reference's end"
+            f"({horizon_s:.1f} s) at {ref.path_speed:g} m/s: the plan holds the reference's end"
         )
     return warnings

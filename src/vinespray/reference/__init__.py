@@ -65,7 +65,9 @@ def lawnmower(
     cfg = cfg.with_defaults()
     path = lawnmower_path(row, cfg, start=_start_point(start))
     limits = cfg.limits if cfg.timing == "profile" else None
-    return LawnmowerReference(path, speed=float(cfg.speed or 0.0), config=cfg, limits=limits)
+    return LawnmowerReference(
+        path, speed=cfg.speed, config=cfg, limits=limits, path_speed=cfg.path_speed
+    )
 
 
 __all__ = [

@@ -63,7 +63,7 @@ class ReferenceConfig:
     the *dose speed*: at
     it the nozzle's rated flow lays the target dose, so the path never runs faster (the valve
     would have to open beyond 100 %); the flow follows the actual speed below it. ``timing =
-    "constant"`` is the paper's time law: the whole path at ``speed``.
+    "constant"`` is the paper's time law: the whole path at one speed, :attr:`path_speed`.
 
     Edge coverage: the first and last strokes sit ``end_offset`` inside each segment's ends and
     turn ``height_offset`` inside its boundaries. ``boundary_pass`` (off by default: it drives
@@ -172,21 +172,21 @@ class ReferenceConfig:
 
     @property
     def path_speed(self) -> float:
-        """[m/s] the fastest the path runs: ``min(max_speed, speed)``."""
-        return min(self.max_speed, self._number("speed"))
+        """[m/s] the fastest the path runs (the strokes' speed): ``min(speed, 0.9 max_speed)``
+        (:data:`CAP_MARGIN`); ``timing = "constant"`` runs the whole path at it."""
+        return min(self._number("speed"), CAP_MARGIN * self.max_speed)
 
     @property
     def boundary_speed_or_speed(self) -> float:
         """[m/s] the speed along the boundary pass."""
-        speed = self._number("speed") if self.timing == "constant" else self.path_speed
-        return speed if self.boundary_speed is None else float(self.boundary_speed)
+        return self.path_speed if self.boundary_speed is None else float(self.boundary_speed)
 
     @property
     def limits(self) -> PathLimits:
         """The bounds of the speed profile."""
         names = ("speed_x", "speed_z", "accel_x", "accel_z", "base_speed", "base_accel")
         return PathLimits(
-            max_speed=min(self.path_speed, CAP_MARGIN * self.max_speed),
+            max_speed=self.path_speed,
             corner_deviation=self.corner_deviation,
             arm_reach_x=self._number("arm_reach_x"),
             **{name: self._number(name) for name in names},

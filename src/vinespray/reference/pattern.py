@@ -28,9 +28,9 @@ segment's first stroke goes up, upper-left when it goes down): along the ``bound
 band from ``start + corner_offset`` to ``end - corner_offset``, with a vertex in each of the four
 corners ``corner_offset`` inside both the end and the boundary (clamped to mid-band where the
 foliage is thinner, and to the segment's middle where it is shorter than twice the offset). Its
-edges carry ``speed_scale = boundary_speed / speed`` (``speed``: the path's top speed with the
-profile timing). With ``lead_out`` a last, level edge leads
-from the last stroke's end to ``lead_out`` past the row's end (pump off, like a gap crossing).
+edges carry ``speed_scale = boundary_speed / ReferenceConfig.path_speed``. With ``lead_out`` a
+last, level edge leads from the last stroke's end to ``lead_out`` past the row's end (pump off,
+like a gap crossing).
 """
 
 from __future__ import annotations
@@ -233,9 +233,8 @@ def lawnmower_path(
     keep_v, keep_e = _kept_edges(all_vertices)
     vertices = all_vertices[keep_v]
     segment_of_edge = np.concatenate(seg_of_edge)[keep_e]
-    path_speed = config.path_speed if config.timing == "profile" else float(config.speed or 0.0)
     scale = np.where(
-        np.concatenate(loop_edge)[keep_e], config.boundary_speed_or_speed / path_speed, 1.0
+        np.concatenate(loop_edge)[keep_e], config.boundary_speed_or_speed / config.path_speed, 1.0
     )
     pump_on_edge = segment_of_edge != GAP
     for arr in (vertices, segment_of_edge, pump_on_edge, scale):

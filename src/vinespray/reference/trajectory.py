@@ -43,7 +43,8 @@ class LawnmowerReference:
     Edge ``i`` covers the times ``[times[i], times[i+1])``; at ``t = duration`` the last edge.
     ``times`` ``(M,)`` [s], when given, replaces the timing from the speeds: it must start at 0
     and increase strictly. ``limits``, when given (and no ``times``), times the path with the
-    speed profile (module doc); ``speed`` stays the dose speed.
+    speed profile (module doc); ``speed`` stays the dose speed. ``path_speed`` [m/s] (default
+    ``speed``): the constant time law's speed.
     """
 
     def __init__(
@@ -54,6 +55,7 @@ class LawnmowerReference:
         config: ReferenceConfig | None = None,
         times: ArrayLike | None = None,
         limits: PathLimits | None = None,
+        path_speed: float | None = None,
     ) -> None:
         require(bool(np.isfinite(speed)) and speed > 0.0, "speed", speed, "must be positive")
         vertices = np.array(path.vertices, dtype=float)
@@ -100,7 +102,9 @@ class LawnmowerReference:
                 scale.shape,
                 "expected (M-1,) positive factors",
             )
-            times = np.concatenate([[0.0], np.cumsum(edge_length / (speed * scale))])
+            v_path = speed if path_speed is None else path_speed
+            require(bool(np.isfinite(v_path)) and v_path > 0.0, "path_speed", v_path, "must be > 0")
+            times = np.concatenate([[0.0], np.cumsum(edge_length / (v_path * scale))])
         else:
             times = np.array(times, dtype=float)
             require(

@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vinespray.reference.config import ReferenceConfig
+from vinespray.reference.config import CAP_MARGIN, ReferenceConfig
 from vinespray.schema import require
 from vinespray.spray.flow import MAX_FLOW_SCALE, MIN_FLOW_SCALE
 from vinespray.spray.nozzle import (
@@ -73,6 +73,8 @@ ACCEL_MARGIN = 0.9
 """The speed profile accelerates at most at this share of the MPC's acceleration bounds: with
 the reference at the bound the plan lags at each stroke's start and then catches up above the
 reference's speed, up to the MPC's speed bound (measured); with the margin it follows."""
+VALVE_MID = 0.45
+"""The geometric middle of the valve's 20-100 % range: the suggested opening on the strokes."""
 DOSE_TOLERANCE = 0.02
 """Pinned settings whose dose differs from the target by more than this share are warned of."""
 
@@ -177,16 +179,18 @@ def dose_warnings(
         )
     if resolved.timing == "profile":
         share = resolved.path_speed / resolved.speed
-        if resolved.speed < resolved.max_speed:
-            need = target * resolved.spray_width * resolved.max_speed * 60.0
+        top = CAP_MARGIN * resolved.max_speed
+        if resolved.speed < top:
+            need = target * resolved.spray_width * top * 60.0
             out.append(
                 f"nozzle.flow_l_per_min = {nozzle.flow_l_per_min}: lays the dose only up to "
-                f"{resolved.speed:.3f} m/s, slower than reference.max_speed = "
-                f"{resolved.max_speed}: the path slows down; a nozzle of {need / 0.75:.3f} L/min "
-                "runs at the cap with the valve at 75 %"
+                f"{resolved.speed:.3f} m/s, slower than the strokes could run ({top:.3f} m/s, "
+                f"{CAP_MARGIN} x reference.max_speed): the path slows down; a nozzle of "
+                f"{need / VALVE_MID:.3f} L/min runs them there with the valve at "
+                f"{100 * VALVE_MID:.0f} %"
             )
         elif share < min_flow_share:
-            best = target * resolved.spray_width * resolved.path_speed * 60.0 / 0.75
+            best = target * resolved.spray_width * resolved.path_speed * 60.0 / VALVE_MID
             out.append(
                 f"nozzle.flow_l_per_min = {nozzle.flow_l_per_min}: on the strokes the valve runs "
                 f"at {100 * share:.0f} % of it, below its {100 * min_flow_share:.0f} % minimum "
@@ -237,8 +241,8 @@ def resolve_reference(
     auto("arm_reach_x", min(m.x_max[1], -m.x_min[1]))
     out = dataclasses.replace(ref, **fill)
     if out.boundary_speed is None and out.boundary_pass:
-        base = out.path_speed if out.timing == "profile" else float(out.speed or 0.0)
-        out = dataclasses.replace(out, boundary_speed=round(BOUNDARY_SPEED_SHARE * base, 6))
+        boundary = round(BOUNDARY_SPEED_SHARE * out.path_speed, 6)
+        out = dataclasses.replace(out, boundary_speed=boundary)
     if warn:
         for message in dose_warnings(ref, out, nozzle=nozzle, dose=dose):
             log.warning("%s", message)
