@@ -6,8 +6,13 @@ Typical use, after a simulated run::
     metrics = spray_metrics(dep, reference_speed=0.3, spray_width=0.3).as_dict()
 
 ``deposit`` also takes (K, N, 3) poses and (K, N) pump states for N nozzles (boom baselines).
+The dose the user asks for and the reference settings derived from it are in :mod:`.dose`
+(``DoseConfig``, ``resolve_reference``); what agronomists read, in :mod:`.agronomy`::
+
+    agronomic_metrics(dep, row=row, dose=config.dose)  # L/ha LWA, µL/cm^2, drift, WSP cards
 """
 
+from vinespray.spray.agronomy import agronomic_metrics
 from vinespray.spray.deposition import (
     CanopyGrid,
     Deposit,
@@ -15,6 +20,7 @@ from vinespray.spray.deposition import (
     deposit,
     foliage_fraction,
 )
+from vinespray.spray.dose import DoseConfig, resolve_reference
 from vinespray.spray.flow import SprayInputError, modulated_flow, nozzle_flow
 from vinespray.spray.metrics import SprayMetrics, nominal_dose, spray_metrics
 from vinespray.spray.nozzle import (
@@ -30,9 +36,11 @@ __all__ = [
     "CanopyGrid",
     "Deposit",
     "DepositionConfig",
+    "DoseConfig",
     "NozzleConfig",
     "SprayInputError",
     "SprayMetrics",
+    "agronomic_metrics",
     "deposit",
     "foliage_fraction",
     "footprint_radius",
@@ -41,6 +49,7 @@ __all__ = [
     "nozzle_flow",
     "pass_profile",
     "reference_for_nozzle",
+    "resolve_reference",
     "spray_metrics",
     "spray_width_for_overlap",
     "stroke_cv",
