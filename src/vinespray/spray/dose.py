@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vinespray.reference.config import CAP_MARGIN, ReferenceConfig
+from vinespray.reference.config import CAP_MARGIN, PLAIN_DEFAULTS, ReferenceConfig
 from vinespray.schema import require
 from vinespray.spray.flow import MAX_FLOW_SCALE, MIN_FLOW_SCALE
 from vinespray.spray.nozzle import (
@@ -232,13 +232,19 @@ def resolve_reference(
     width = float(fill.get("spray_width", ref.spray_width or 0.0))
     auto("speed", round(nozzle.flow_l_per_s / (dose.l_per_m2 * width), 6))
     vx_joint, vz_joint = joint_speed_limits(robot)
-    auto("speed_x", min(m.x_max[4], -m.x_min[4], vx_joint))
-    auto("speed_z", min(m.x_max[5], -m.x_min[5], vz_joint))
-    auto("accel_x", round(ACCEL_MARGIN * min(m.u_max[1], -m.u_min[1]), 6))
-    auto("accel_z", round(ACCEL_MARGIN * min(m.u_max[2], -m.u_min[2]), 6))
-    auto("base_speed", min(m.x_max[3], -m.x_min[3]))
-    auto("base_accel", min(m.u_max[0], -m.u_min[0], base_accel_max))
-    auto("arm_reach_x", min(m.x_max[1], -m.x_min[1]))
+
+    def bound(name: str, lo: float, hi: float, *more: float, share: float = 1.0) -> None:
+        # a range that does not straddle zero is the MPC's or the controller's error to report
+        value = min(hi, -lo, *more)
+        auto(name, round(share * value, 6) if value > 0 else PLAIN_DEFAULTS[name])
+
+    bound("speed_x", m.x_min[4], m.x_max[4], vx_joint)
+    bound("speed_z", m.x_min[5], m.x_max[5], vz_joint)
+    bound("accel_x", m.u_min[1], m.u_max[1], share=ACCEL_MARGIN)
+    bound("accel_z", m.u_min[2], m.u_max[2], share=ACCEL_MARGIN)
+    bound("base_speed", m.x_min[3], m.x_max[3])
+    bound("base_accel", m.u_min[0], m.u_max[0], base_accel_max)
+    bound("arm_reach_x", m.x_min[1], m.x_max[1])
     out = dataclasses.replace(ref, **fill)
     if out.boundary_speed is None and out.boundary_pass:
         boundary = round(BOUNDARY_SPEED_SHARE * out.path_speed, 6)

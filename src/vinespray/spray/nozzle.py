@@ -28,7 +28,7 @@ Defaults and where they come from
   with the bundled rows (``vinespray compare``): at 99 % coverage an 80 deg cone wastes about
   14-16 %, a 60 deg cone 10-12 %, at about 1.35x the path length.
 - ``flow_l_per_min = 0.2``: chosen for the default dose (200 L/ha LWA = 20 mL/m^2,
-  :mod:`vinespray.spray.dose`) so that the flow valve works mid-range: strokes 0.147 m apart at
+  :mod:`vinespray.spray.dose`) so that the flow valve works mid-range: strokes 0.146 m apart at
   0.45 m/s (the strokes' speed, 0.9x the 0.5 m/s cap) take 0.079 L/min, 40 % of 0.2 L/min,
   near the geometric middle (45 %) of the range of a PWM valve from
   ``DepositionConfig.min_flow_scale`` = 20 % to 100 % of the rated flow; the valve follows the
