@@ -149,3 +149,13 @@ def test_valve_lag_is_the_exact_first_order_response():
     np.testing.assert_allclose(y, [exact(ti) for ti in t], atol=1e-12)
     assert first_order_lag(t, u, tau=0.0) is not u
     np.testing.assert_array_equal(first_order_lag(t, u, tau=0.0), u)
+
+
+def test_a_boom_gets_a_nozzle_for_the_same_dose():
+    from vinespray.spray.baselines import boom_nozzle, boom_speed
+
+    noz = NozzleConfig(flow_l_per_min=0.2)
+    boom = boom_nozzle(noz, nominal_dose=0.02, spacing=0.15, speed=0.5)
+    # 0.02 L/m^2 * 0.15 m * 0.5 m/s = 1.5e-3 L/s = 0.09 L/min
+    assert boom.flow_l_per_min == pytest.approx(0.09)
+    assert boom_speed(boom, nominal_dose=0.02, spacing=0.15) == pytest.approx(0.5)

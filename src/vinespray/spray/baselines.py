@@ -31,6 +31,7 @@ Constant-speed arm (what the arm does without the MPC's base planning)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, replace
 
@@ -72,6 +73,18 @@ def boom_speed(nozzle: NozzleConfig, *, nominal_dose: float, spacing: float) -> 
     )
     require(math.isfinite(spacing) and spacing > 0, "spacing", spacing, "must be > 0 [m]")
     return nozzle.flow_l_per_s / (nominal_dose * spacing)
+
+
+def boom_nozzle(
+    nozzle: NozzleConfig, *, nominal_dose: float, spacing: float, speed: float
+) -> NozzleConfig:
+    """``nozzle`` resized so that nozzles ``spacing`` [m] apart on a boom driven at ``speed``
+    [m/s] lay ``nominal_dose`` [L/m^2] at their rated flow, ``nominal_dose * spacing * speed``:
+    a boom with the same dose target as the arm (the arm's nozzle may be too large for a boom at
+    the base's top speed)."""
+    require(math.isfinite(speed) and speed > 0, "speed", speed, "must be > 0 [m/s]")
+    v = boom_speed(nozzle, nominal_dose=nominal_dose, spacing=spacing)
+    return dataclasses.replace(nozzle, flow_l_per_min=nozzle.flow_l_per_min * speed / v)
 
 
 def _ramp_profile(
