@@ -38,8 +38,8 @@ Defaults and where they come from
 - ``profile = "gaussian"`` with ``gaussian_sigma = 0.3``: the dose falls off from the axis to the
   cone's edge, as for full-cone and most patternator-measured single-nozzle patterns; the narrow
   sigma (0.06 m on the canopy) keeps the spray that passes the foliage's edges small (measured
-  on the bundled rows, ``vinespray run``: sigma 0.5 wastes 16-18 % at 99 % coverage, 0.35 about
-  13 %, 0.3 about 10 %, at 1.0x, 1.4x and 1.5x the row time of 0.5). The hollow-cone ring
+  on the bundled rows, kinematic plant: sigma 0.5 wastes 16-18 % at 99 % coverage, 0.35 about
+  13 %, 0.3 about 10 %, at 1.0x, 1.3x and 1.45x the row time of 0.5). The hollow-cone ring
   (``"hollow_cone"``, ``ring_radius = 0.7``, ``ring_width = 0.15``: an annular pattern as
   reported for hollow-cone nozzles on patternators, e.g. Tamagnone, Balsari, Marucco, 2014, on
   60 hollow-cone nozzle models at 5 bar; assumed shape parameters, not measured) evens out only
