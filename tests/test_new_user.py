@@ -23,8 +23,9 @@ from vinespray.config import (
     preset_config,
 )
 from vinespray.errors import ConfigError, RowError
+from vinespray.reference import ReferenceConfig
 from vinespray.row.io import load_row
-from vinespray.spray import NozzleConfig, reference_for_nozzle
+from vinespray.spray import NozzleConfig
 
 DATA = Path(__file__).resolve().with_name("data")
 SHORT_ROW = DATA / "short_row.yaml"
@@ -57,26 +58,30 @@ def test_changing_the_nozzle_in_that_file_re_derives_the_reference(
     path = tmp_path / "my.yaml"
     path.write_text(text, encoding="utf-8")
     cfg = load_config(path)
-    expected = reference_for_nozzle(NozzleConfig(spray_angle_deg=80.0))
+    expected = RunConfig(nozzle=NozzleConfig(spray_angle_deg=80.0)).reference
     assert cfg.reference == expected
     assert cfg.reference.height_offset != RunConfig().reference.height_offset
+    assert cfg.reference.spray_width != RunConfig().reference.spray_width
 
 
 @pytest.mark.parametrize("speed", [0.1, 0.4])
-def test_changing_the_speed_re_derives_the_boundary_speed(
+def test_changing_the_dose_re_derives_the_speeds(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], speed: float
 ) -> None:
-    text = _printed_defaults(capsys).replace("  speed: 0.3 ", f"  speed: {speed} ", 1)
+    """(the dose speed: rated flow lays the dose at it; the path follows it below the cap)"""
+    text = _printed_defaults(capsys)
+    text = text.replace("  speed: auto", f"  speed: {speed}", 1)
     path = tmp_path / "my.yaml"
     path.write_text(text, encoding="utf-8")
     cfg = load_config(path)
     assert cfg.reference.speed == speed
-    assert cfg.reference == reference_for_nozzle(NozzleConfig(), speed=speed)
+    assert cfg.reference == RunConfig(reference=ReferenceConfig(speed=speed)).reference
+    assert cfg.reference.path_speed == pytest.approx(min(speed, 0.9 * cfg.reference.max_speed))
 
 
 def test_a_derived_field_the_user_sets_is_kept(tmp_path: Path) -> None:
     path = tmp_path / "my.yaml"
-    path.write_text("reference: {speed: 0.2, boundary_speed: 0.15}\n", encoding="utf-8")
+    path.write_text("reference: {boundary_pass: true, boundary_speed: 0.15}\n", encoding="utf-8")
     cfg = load_config(path)
     assert cfg.reference.boundary_speed == 0.15
     assert cfg.reference.spray_width == RunConfig().reference.spray_width
@@ -135,7 +140,10 @@ def test_presets_come_from_one_registry(capsys: pytest.CaptureFixture[str]) -> N
     ("text", "match"),
     [
         ("mpc: {horizon: 1}\n", r"mpc\.horizon = 1: 0\.1 s ahead is too short to plan a stroke"),
-        ("reference: {speed: 5.0}\n", r"reference\.speed = 5: faster than the spray frame"),
+        (
+            "reference: {speed: 5.0, timing: constant}\n",
+            r"reference\.speed = 5: faster than the spray frame may move",
+        ),
     ],
 )
 def test_settings_the_robot_cannot_do_are_refused_at_load(

@@ -30,11 +30,12 @@ from vinespray.control.config import TaskSpaceConfig
 from vinespray.controller.config import ControllerConfig
 from vinespray.errors import ConfigError
 from vinespray.mpc.config import MPCConfig
-from vinespray.reference.config import ReferenceConfig
+from vinespray.reference.config import AUTO_FIELDS, ReferenceConfig
 from vinespray.robot.config import RobotConfig
 from vinespray.schema import from_mapping, to_mapping
 from vinespray.sim.config import SimConfig
 from vinespray.spray.deposition import DepositionConfig
+from vinespray.spray.dose import DoseConfig, resolve_reference
 from vinespray.spray.nozzle import NozzleConfig, footprint_radius, reference_for_nozzle
 
 #: The run's default MPC: the paper's bounds, horizon and step, but weighted for coverage rather
@@ -53,10 +54,11 @@ CONFIG_VERSION = 2
 AUTO = "auto"
 
 
-def default_reference(nozzle: NozzleConfig | None = None, *, speed: float = 0.3) -> ReferenceConfig:
-    """The run's default reference: the edge-covering pattern derived from the nozzle's
-    footprint for the path speed ``speed`` [m/s] (:func:`vinespray.spray.reference_for_nozzle`)."""
-    return reference_for_nozzle(nozzle or NozzleConfig(), speed=speed)
+def default_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
+    """The run's default reference: every derived field auto (None), resolved from the nozzle,
+    the dose and the limits when the RunConfig is built
+    (:func:`vinespray.spray.dose.resolve_reference`)."""
+    return ReferenceConfig()
 
 
 def paper_reference(nozzle: NozzleConfig | None = None, *, speed: float = 0.3) -> ReferenceConfig:
@@ -66,7 +68,12 @@ def paper_reference(nozzle: NozzleConfig | None = None, *, speed: float = 0.3) -
     noz = nozzle or NozzleConfig()
     width = reference_for_nozzle(noz).spray_width
     return ReferenceConfig(
-        spray_width=width, height_offset=round(0.25 * footprint_radius(noz), 4), speed=speed
+        spray_width=width,
+        height_offset=round(0.25 * footprint_radius(noz), 4),
+        speed=0.3,
+        timing="constant",
+        end_offset=0.0,
+        lead_out=0.0,
     )
 
 
@@ -90,11 +97,25 @@ class RunConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     nozzle: NozzleConfig = field(default_factory=NozzleConfig)
     deposition: DepositionConfig = field(default_factory=DepositionConfig)
+    dose: DoseConfig = field(default_factory=DoseConfig)
     preset: str = "default"
 
     def __post_init__(self) -> None:
         if self.preset not in PRESETS:
             raise ConfigError(f"preset = {self.preset!r}: expected one of {', '.join(PRESETS)}")
+        # ``reference`` holds every field resolved; ``reference_settings`` what was given (None =
+        # auto), which is what is printed and what ``replace`` derives from again
+        settings = getattr(self.reference, "_settings", self.reference)
+        resolved = resolve_reference(
+            settings,
+            nozzle=self.nozzle,
+            dose=self.dose,
+            mpc=self.mpc,
+            base_accel_max=self.sim.base_accel_max,
+            robot=self.robot,
+        )
+        object.__setattr__(resolved, "_settings", settings)
+        object.__setattr__(self, "reference", resolved)
         robot_d = self.robot.sprayer.spray_distance
         if self.nozzle.spray_distance != robot_d:
             raise ConfigError(
@@ -110,24 +131,35 @@ class RunConfig:
                 f"{self.controller.control_dt:g} s (controller.control_rate = "
                 f"{self.controller.control_rate:g} Hz) into whole physics steps"
             )
-        ref, cap = self.reference, self.robot.spray_speed_max
-        for name, speed in (("speed", ref.speed), ("boundary_speed", ref.boundary_speed_or_speed)):
-            if speed > cap + 1e-12:
+        ref = self.reference
+        # (with the speed profile, reference.speed is the dose speed: the path runs at most at
+        # 0.9 max_speed whatever it is, and a dose it cannot lay is warned of)
+        speeds = [("speed", ref.speed)] if ref.timing == "constant" else []
+        if ref.boundary_pass:
+            speeds.append(("boundary_speed", ref.boundary_speed_or_speed))
+        for name, speed in speeds:
+            if speed > ref.max_speed + 1e-12:
                 raise ConfigError(
                     f"reference.{name} = {speed:g}: faster than the spray frame may move "
-                    f"(robot.spray_speed_max = {cap:g} m/s)"
+                    f"(reference.max_speed = {ref.max_speed:g} m/s)"
                 )
         need = min_horizon_s(self)
         have = self.mpc.horizon * self.mpc.dt
         if have < need - 1e-9:
             raise ConfigError(
                 f"mpc.horizon = {self.mpc.horizon}: {have:g} s ahead is too short to plan a "
-                f"stroke and a turn at reference.speed = {ref.speed:g} m/s (needs >= "
+                f"stroke and a turn at {ref.path_speed:g} m/s (needs >= "
                 f"{math.ceil(need / self.mpc.dt - 1e-9)} steps of {self.mpc.dt:g} s)"
             )
 
+    @property
+    def reference_settings(self) -> ReferenceConfig:
+        """The reference as given (auto fields None), before :func:`resolve_reference`."""
+        settings: ReferenceConfig = getattr(self.reference, "_settings", self.reference)
+        return settings
+
     def replace(self, **sections: Any) -> RunConfig:
-        """A copy with whole sections replaced."""
+        """A copy with whole sections replaced (auto reference fields derived again)."""
         return dataclasses.replace(self, **sections)
 
 
@@ -137,7 +169,7 @@ def min_horizon_s(config: RunConfig) -> float:
     bound (a shorter plan does not see the next corner before it must brake for it)."""
     ref, mpc = config.reference, config.mpc
     accel = min(-mpc.u_min[1], mpc.u_max[1], -mpc.u_min[2], mpc.u_max[2])
-    return ref.spray_width / ref.speed + ref.speed / accel
+    return ref.spray_width / ref.path_speed + ref.path_speed / accel
 
 
 def paper_config() -> RunConfig:
@@ -170,18 +202,9 @@ PRESETS: dict[str, Preset] = {
     ),
 }
 
-#: Settings derived from others unless set (``auto`` in a file keeps them derived).
-DERIVED: dict[str, tuple[str, ...]] = {
-    "reference": (
-        "spray_width",
-        "height_offset",
-        "end_offset",
-        "boundary_offset",
-        "corner_offset",
-        "boundary_speed",
-        "lead_out",
-    ),
-}
+#: Settings derived from others unless set: ``auto`` in a file (None in Python) keeps them
+#: derived (:func:`vinespray.spray.dose.resolve_reference`).
+DERIVED: dict[str, tuple[str, ...]] = {"reference": AUTO_FIELDS}
 
 #: Settings renamed or removed since the first layout (a file without ``version``): old dotted
 #: key -> (new dotted key or None, what to do).
@@ -273,29 +296,21 @@ def config_from_mapping(data: Any) -> RunConfig:
     if not isinstance(name, str) or name not in PRESETS:
         raise ConfigError(f"preset = {name!r}: expected one of {', '.join(PRESETS)}")
     preset = PRESETS[name]
-    base = to_mapping(preset.build())
+    built = preset.build()
+    base = to_mapping(built)
     base.pop("preset")
+    base["reference"] = to_mapping(built.reference_settings)  # auto fields stay auto
     for key, section in data.items():
         if isinstance(section, dict) and isinstance(base.get(key), dict):
             base[key] = _merge(base[key], section)
         else:
             base[key] = section
-    # derived settings follow what they derive from (the nozzle, the path speed) unless set
+    # a preset that pins its reference from the nozzle (paper) pins it from this nozzle
     given = data.get("reference", {})
-    speed = given.get("speed") if isinstance(given, dict) else None
-    if isinstance(given, dict) and (given or "nozzle" in data) and _is_number(speed, positive=True):
-        nozzle = from_mapping(NozzleConfig, base.get("nozzle"), path="nozzle")
-        derived = to_mapping(preset.reference(nozzle, speed=float(speed)))  # type: ignore[arg-type]
-        base["reference"] = _merge(derived, given)
-    elif isinstance(given, dict) and "nozzle" in data:
+    if isinstance(given, dict) and isinstance(data.get("nozzle"), dict):
         nozzle = from_mapping(NozzleConfig, base.get("nozzle"), path="nozzle")
         base["reference"] = _merge(to_mapping(preset.reference(nozzle)), given)
     return from_mapping(RunConfig, {**base, "preset": name})
-
-
-def _is_number(value: Any, *, positive: bool = False) -> bool:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    return ok and (value > 0 or not positive)
 
 
 def _merge(base: dict[str, Any], update: dict[str, Any]) -> dict[str, Any]:
@@ -327,6 +342,8 @@ def field_docs(cls: type) -> dict[str, str]:
             continue
         line = lines[node.end_lineno - 1] if node.end_lineno else ""
         comment = line.split("  # ", 1)[1].strip() if "  # " in line else ""
+        if comment.startswith("type: ignore"):  # a note to the type checker, not a meaning
+            comment = ""
         above: list[str] = []
         i = node.lineno - 2
         while i >= 0 and lines[i].strip().startswith("#:"):
@@ -346,30 +363,34 @@ def _yaml_value(value: Any) -> str:
     )
 
 
-def _emit(obj: Any, indent: int, auto: tuple[str, ...], out: list[str]) -> None:
+def _emit(obj: Any, indent: int, out: list[str], *, given: Any = None) -> None:
+    """``obj``'s fields as YAML lines; a field that ``given`` (the settings as given) leaves at
+    None is printed ``auto``, its derived value in the comment."""
     docs = field_docs(type(obj))  # type: ignore[arg-type]
     pad = "  " * indent
     for f in dataclasses.fields(obj):
         if not f.init:
             continue
         value = getattr(obj, f.name)
+        auto = given is not None and getattr(given, f.name) is None
         doc = docs.get(f.name, "")
         comment = f"  # {doc}" if doc else ""
         if dataclasses.is_dataclass(value):
             doc = doc or (inspect.getdoc(type(value)) or "").splitlines()[0]
             out.append(f"{pad}{f.name}:  # {doc}")
-            _emit(value, indent + 1, (), out)
-        elif f.name in auto:
-            out.append(f"{pad}{f.name}: {AUTO}{comment} (now {_yaml_value(to_mapping(value))})")
+            _emit(value, indent + 1, out)
+        elif auto:
+            now = "" if value is None else f" (now {_yaml_value(to_mapping(value))})"
+            out.append(f"{pad}{f.name}: {AUTO}{comment}{now}")
         else:
             out.append(f"{pad}{f.name}: {_yaml_value(to_mapping(value))}{comment}")
 
 
 def config_to_yaml(config: RunConfig, *, derived_as_auto: bool = False) -> str:
     """The configuration as YAML text that :func:`load_config` reads back, each field with its
-    meaning and unit as a comment. With ``derived_as_auto`` the derived settings (:data:`DERIVED`)
-    are written ``auto`` (their value now in the comment), so a file made from it keeps deriving
-    them."""
+    meaning and unit as a comment, every derived setting resolved. With ``derived_as_auto`` the
+    derived settings the configuration leaves auto (:data:`DERIVED`) are written ``auto`` (their
+    value now in the comment), so a file made from it keeps deriving them."""
     out = [
         f"version: {CONFIG_VERSION}  # layout of this file",
         f"preset: {config.preset}  # starting point: {', '.join(PRESETS)}",
@@ -380,5 +401,6 @@ def config_to_yaml(config: RunConfig, *, derived_as_auto: bool = False) -> str:
         section = getattr(config, f.name)
         doc = (inspect.getdoc(type(section)) or "").splitlines()[0]
         out.append(f"{f.name}:  # {doc}")
-        _emit(section, 1, DERIVED.get(f.name, ()) if derived_as_auto else (), out)
+        given = config.reference_settings if derived_as_auto and f.name == "reference" else None
+        _emit(section, 1, out, given=given)
     return "\n".join(out) + "\n"

@@ -18,7 +18,7 @@ from vinespray.report.figures import write_run_figures
 from vinespray.report.metrics import run_metrics
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog, write_log
-from vinespray.spray import Deposit, deposit, spray_metrics
+from vinespray.spray import Deposit, agronomic_metrics, deposit, spray_metrics
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +52,7 @@ def evaluate(run: RunLog, *, truth: Row | None = None) -> tuple[dict[str, Any], 
     """The run's metrics (including spray, measured on ``truth`` when given) and its deposit."""
     dep, spray = spray_deposit(run, truth=truth)
     metrics = run_metrics(run, spray=spray)
+    metrics["agronomy"] = agronomic_metrics(dep, row=truth or run.row, dose=run.config.dose)
     metrics["canopy"] = {
         "sprayed": run.row.source or run.row.display_name,
         "truth": (truth.source or truth.display_name) if truth is not None else None,
@@ -121,6 +122,37 @@ def _summary_rows(m: dict[str, Any]) -> list[tuple[str, str]]:
                 "dose CV / liquid [L] / nominal dose [mL/m²]",
                 f"{s['uniformity_cv']:.3f} / {s['liquid_l']:.3f} / "
                 f"{1e3 * s['nominal_dose_l_per_m2']:.1f}",
+            ),
+        ]
+    if "agronomy" in m:
+        a = m["agronomy"]
+        dep = a["deposit_ul_per_cm2"]
+        off = a["off_target"]
+        cards = a["wsp_cards"]
+        rows += [
+            (
+                "applied / target volume [L/ha LWA]",
+                f"{a['applied_l_per_ha_lwa']:.0f} / {a['target_l_per_ha_lwa']:.0f}"
+                + (
+                    f" ({a['applied_l_per_ha_ground']:.0f} L/ha of ground)"
+                    if "applied_l_per_ha_ground" in a
+                    else ""
+                ),
+            ),
+            (
+                "deposit on the foliage mean / CV / p10-p90 [µL/cm²]",
+                f"{dep['mean']:.2f} / {dep['cv']:.3f} / {dep.get('p10', float('nan')):.2f}-"
+                f"{dep.get('p90', float('nan')):.2f}",
+            ),
+            (
+                "off target: drift-prone (above, gaps) / ground (below)",
+                f"{100 * off.get('drift_prone', float('nan')):.1f} % / "
+                f"{100 * off.get('below', float('nan')):.1f} %",
+            ),
+            (
+                "water-sensitive cards: coverage mean / least",
+                f"{100 * cards['coverage']['mean']:.1f} % / {100 * cards['coverage']['min']:.1f} %"
+                f" ({cards['count']} cards)",
             ),
         ]
     return rows

@@ -65,7 +65,6 @@ class RobotConfig:
     sprayer: SprayerConfig = field(default_factory=SprayerConfig)
     mount_offset: tuple[float, float, float] = (0.0, 0.0, 0.45)  # [m] arm base, vehicle frame
     canopy_y: float = 0.858  # [m] world y of the canopy plane (spray frame at q_d)
-    spray_speed_max: float = 0.5  # [m/s] cap on the spray frame's speed (the Gen3's rated 0.5)
 
     def __post_init__(self) -> None:
         from vinespray.robot.model import template_limits  # (the hull is in the MJCF)
@@ -82,12 +81,6 @@ class RobotConfig:
             self.mount_offset,
             f"expected |x| <= {half_x:g}, |y| <= {half_y:g} and {top:g} <= z <= 1.5 m "
             "(on the vehicle hull)",
-        )
-        require(
-            math.isfinite(self.spray_speed_max) and 0.0 < self.spray_speed_max <= 1.0,
-            "spray_speed_max",
-            self.spray_speed_max,
-            "expected 0 to 1 m/s",
         )
         require(
             math.isfinite(self.canopy_y) and 0.3 <= self.canopy_y - my <= 2.0,
