@@ -141,8 +141,8 @@ def test_presets_come_from_one_registry(capsys: pytest.CaptureFixture[str]) -> N
     [
         ("mpc: {horizon: 1}\n", r"mpc\.horizon = 1: 0\.1 s ahead is too short to plan a stroke"),
         (
-            "reference: {speed: 5.0, timing: constant}\n",
-            r"reference\.speed = 5: faster than the spray frame may move",
+            "reference: {max_speed: 5.0}\n",
+            r"reference\.max_speed = 5: faster than the spray frame may move",
         ),
     ],
 )

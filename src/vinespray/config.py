@@ -131,18 +131,20 @@ class RunConfig:
                 f"{self.controller.control_dt:g} s (controller.control_rate = "
                 f"{self.controller.control_rate:g} Hz) into whole physics steps"
             )
-        ref = self.reference
-        # (with the speed profile, reference.speed is the dose speed: the path runs at most at
-        # 0.9 max_speed whatever it is, and a dose it cannot lay is warned of)
-        speeds = [("speed", ref.speed)] if ref.timing == "constant" else []
-        if ref.boundary_pass:
-            speeds.append(("boundary_speed", ref.boundary_speed_or_speed))
-        for name, speed in speeds:
-            if speed > ref.max_speed + 1e-12:
-                raise ConfigError(
-                    f"reference.{name} = {speed:g}: faster than the spray frame may move "
-                    f"(reference.max_speed = {ref.max_speed:g} m/s)"
-                )
+        ref, mpc = self.reference, self.mpc
+        # (reference.speed is the dose speed: the path runs at most at 0.9 max_speed whatever it
+        # is, and a dose the valve cannot lay is warned of; the cap itself must be reachable)
+        arm_speed = min(-mpc.x_min[4], mpc.x_max[4], -mpc.x_min[5], mpc.x_max[5])
+        if ref.max_speed > arm_speed + 1e-12:
+            raise ConfigError(
+                f"reference.max_speed = {ref.max_speed:g}: faster than the spray frame may move "
+                f"(the MPC's arm speed bounds mpc.x_min/x_max[4:6]: {arm_speed:g} m/s)"
+            )
+        if ref.boundary_pass and ref.boundary_speed_or_speed > ref.max_speed + 1e-12:
+            raise ConfigError(
+                f"reference.boundary_speed = {ref.boundary_speed_or_speed:g}: faster than the "
+                f"cap reference.max_speed = {ref.max_speed:g} m/s"
+            )
         need = min_horizon_s(self)
         have = self.mpc.horizon * self.mpc.dt
         if have < need - 1e-9:

@@ -12,7 +12,8 @@
    speed that gives the nominal dose with the nozzle spacing equal to the stroke spacing;
 5. ``sensing_boom``: the same boom, each nozzle on only where there is foliage at its height.
 
-The flow-modulated deposit of run 1 is evaluated too (``vinespray_modulated``). Every dose is
+The deposit of run 1 with the valve always fully open is evaluated too
+(``vinespray_constant_flow``: flow following the speed is the default). Every dose is
 judged against one nominal dose, that of run 1's reference. :func:`sweep` varies the stroke
 spacing (nozzle spacing) and the edge offsets for every method on the kinematic plant.
 :mod:`vinespray.report.comparison` writes the results (``comparison.md``, ``comparison.json``,
@@ -35,6 +36,7 @@ from vinespray.experiments.baselines import (
     ArmRange,
     ConstantSpeedPlanner,
     boom_heights,
+    boom_nozzle,
     boom_run,
     boom_speed,
     constant_speed_times,
@@ -42,6 +44,7 @@ from vinespray.experiments.baselines import (
     waiting_reference,
 )
 from vinespray.reference import LawnmowerReference, SprayPath, lawnmower
+from vinespray.reference.config import CAP_MARGIN
 from vinespray.report.run_report import spray_deposit
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog
@@ -62,7 +65,7 @@ log = logging.getLogger(__name__)
 
 LABELS = {
     "vinespray": "vinespray",
-    "vinespray_modulated": "vinespray, flow modulation",
+    "vinespray_constant_flow": "vinespray, constant flow",
     "vinespray_paper": "vinespray, paper settings",
     "constant_speed_arm": "constant-speed arm",
     "boom": "conventional boom",
@@ -192,14 +195,16 @@ def _boom_result(
     spacing: float,
     height_offset: float,
 ) -> MethodResult:
-    nozzle = config.nozzle
-    v_nominal = boom_speed(nozzle, nominal_dose=nominal, spacing=spacing)
+    v_nominal = boom_speed(config.nozzle, nominal_dose=nominal, spacing=spacing)
     v = v_nominal
     notes = ""
     v_max = config.mpc.x_max[3]
-    if v > v_max:
-        notes = f"needs {v:.2f} m/s for the nominal dose, driven at the base's {v_max} m/s"
+    nozzle = config.nozzle
+    if v > v_max:  # the arm's nozzle is too large for a boom at the base's top speed: resize it
         v = v_max
+        nozzle = boom_nozzle(config.nozzle, nominal_dose=nominal, spacing=spacing, speed=v)
+        notes = f"at the base's {v_max} m/s, nozzles of {nozzle.flow_l_per_min:.3f} L/min"
+        v_nominal = v
     sensing = key == "sensing_boom"
     heights = boom_heights(row, spacing=spacing, height_offset=0.0 if sensing else height_offset)
     run = boom_run(
@@ -235,16 +240,23 @@ def _boom_result(
     )
 
 
+#: [m/s] the constant-speed arm's path speed (the paper's 0.3 m/s)
+CONSTANT_PATH_SPEED = 0.3
+
+
 def constant_speed_config(config: RunConfig, *, height_offset: float | None = None) -> RunConfig:
     """``config`` with the paper's plain lawnmower (:func:`vinespray.config.paper_reference`,
-    ``height_offset`` [m] if given) at ``config``'s stroke spacing, the pattern a constant-speed
-    arm can follow (a pass around a segment is longer than the arm's range), and flow modulation
-    on (the spray frame slows down to the base's pace in small vines)."""
+    ``height_offset`` [m] if given) at ``config``'s stroke spacing and dose, at the paper's one
+    constant path speed (:data:`CONSTANT_PATH_SPEED`, what the constant-speed arm stands for),
+    the pattern a constant-speed arm can follow (a pass around a segment is longer than the
+    arm's range), and the flow following the spray frame's speed (it slows down to the base's
+    pace in small vines)."""
     plain = paper_reference(config.nozzle)
     ref = dataclasses.replace(
         plain,
         spray_width=config.reference.spray_width,
-        speed=config.reference.speed,
+        speed=config.reference.speed,  # the dose speed: the flow lays the run's dose
+        max_speed=CONSTANT_PATH_SPEED / CAP_MARGIN,  # the path at 0.3 m/s
         height_offset=plain.height_offset if height_offset is None else height_offset,
     )
     return config.replace(
@@ -276,11 +288,11 @@ def compare(
     say(LABELS["vinespray"])
     run = simulate(cfg, row)
     results["vinespray"] = _arm_result("vinespray", run, nominal)
-    modulated = dataclasses.replace(
-        run, config=cfg.replace(deposition=dataclasses.replace(cfg.deposition, modulate_flow=True))
+    constant = dataclasses.replace(
+        run, config=cfg.replace(deposition=dataclasses.replace(cfg.deposition, modulate_flow=False))
     )
-    results["vinespray_modulated"] = _arm_result(
-        "vinespray_modulated", modulated, nominal, "the same run, flow scaled with speed"
+    results["vinespray_constant_flow"] = _arm_result(
+        "vinespray_constant_flow", constant, nominal, "the same run, the valve always fully open"
     )
     say(LABELS["vinespray_paper"])
     paper = _paper_for(cfg)
@@ -293,14 +305,15 @@ def compare(
         "constant_speed_arm",
         arm_run,
         nominal,
-        f"plain lawnmower, base at {speed:.3f} m/s, flow modulated",
+        f"plain lawnmower at {CONSTANT_PATH_SPEED} m/s, base at {speed:.3f} m/s, flow following "
+        "the speed",
     )
     for key in ("boom", "sensing_boom"):
         say(LABELS[key])
         results[key] = _boom_result(
             key, row, cfg, nominal, spacing=ref.spray_width, height_offset=0.0
         )
-    order = ("vinespray", "vinespray_modulated", "vinespray_paper", *MAIN[1:])
+    order = ("vinespray", "vinespray_constant_flow", "vinespray_paper", *MAIN[1:])
     return Comparison(
         row=row,
         config=cfg,

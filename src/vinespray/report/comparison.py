@@ -62,10 +62,11 @@ def comparison_markdown(comp: Comparison) -> str:
         f"{r['boom'].metrics['liquid_l']:.2f} L ({_pct(r['boom'].metrics['waste'])}), the "
         f"canopy-sensing boom {r['sensing_boom'].metrics['liquid_l']:.2f} L "
         f"({_pct(r['sensing_boom'].metrics['waste'])}).",
-        f"- Flow modulation changes the dose CV from {vs.metrics['uniformity_cv']:.3f} to "
-        f"{r['vinespray_modulated'].metrics['uniformity_cv']:.3f} (coverage "
-        f"{_pct(r['vinespray_modulated'].metrics['coverage'])}, waste "
-        f"{_pct(r['vinespray_modulated'].metrics['waste'])}).",
+        f"- Flow following the spray frame's speed: dose CV {vs.metrics['uniformity_cv']:.3f}; "
+        "the same run with the valve always fully open: "
+        f"{r['vinespray_constant_flow'].metrics['uniformity_cv']:.3f} (overdose "
+        f"{_pct(r['vinespray_constant_flow'].metrics['overdose'])}, waste "
+        f"{_pct(r['vinespray_constant_flow'].metrics['waste'])}).",
         "",
         "Coverage: share of the foliage with at least half the nominal dose; waste: share of the "
         "liquid that misses the foliage; overdose: share of the foliage above twice the nominal "
