@@ -34,9 +34,8 @@ PER_STEP = (
     "/joint_group_velocity_controller/command",
     "/cmd_vel",
     "/pump",
-    "/vinespray/spray_position",
-    "/vinespray/reference_point",
 )
+POINTS = ("/vinespray/spray_position", "/vinespray/spray_target", "/vinespray/reference_point")
 
 
 @pytest.fixture(scope="module")
@@ -52,9 +51,12 @@ def run() -> RunLog:
     return simulate(cfg.replace(sim=sim), load_row(SHORT_ROW))
 
 
+PROGRESS: list[float] = []
+
+
 @pytest.fixture(scope="module")
 def bags(run: RunLog, tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
-    return bag.write_bags(run, tmp_path_factory.mktemp("bags"))
+    return bag.write_bags(run, tmp_path_factory.mktemp("bags"), progress=PROGRESS.append)
 
 
 def _ros1_messages(path: Path) -> dict[str, list[tuple[int, object]]]:
@@ -81,6 +83,18 @@ def test_ros1_bag_topics_counts_and_values(run: RunLog, bags: list[Path]) -> Non
     for topic in PER_STEP:
         assert len(msgs[topic]) == n, topic
     assert len(msgs["/vinespray/reference"]) == len(msgs["/vinespray/foliage"]) == 1
+    # visualisation at its own low rates: points at POINT_RATE, the plan at VIZ_RATE
+    duration = c["t"][-1] - c["t"][0]
+    n_points = duration * bag.POINT_RATE + 1
+    for topic in (POINTS[0], POINTS[2]):
+        assert len(msgs[topic]) == pytest.approx(n_points, abs=1), topic
+    assert len(msgs[POINTS[1]]) < n_points  # no p_S* while stopped (NaN)
+    assert len(msgs["/vinespray/plan"]) == pytest.approx(duration * bag.VIZ_RATE + 1, abs=1)
+    t_pt = np.array([t for t, _ in msgs["/vinespray/spray_position"]]) * 1e-9
+    k = np.searchsorted(c["t"], t_pt - 1e-9)
+    np.testing.assert_allclose(t_pt, c["t"][k], atol=1e-9)
+    xyz = np.array([[m.point.x, m.point.y, m.point.z] for _, m in msgs[POINTS[0]]])
+    np.testing.assert_array_equal(xyz, c["p_spray_meas"][k])
     # values and stamps, message by message
     stamps = np.array([t for t, _ in msgs["/joint_states"]]) * 1e-9
     np.testing.assert_allclose(stamps, c["t"], atol=1e-9)
@@ -104,6 +118,45 @@ def test_ros1_bag_topics_counts_and_values(run: RunLog, bags: list[Path]) -> Non
     seg = run.row.segments[0]
     assert (pts[0].x, pts[0].z) == (pts[-1].x, pts[-1].z) == (seg.x[0], seg.lower[0])
     assert {p.y for p in pts} == {run.config.robot.canopy_y}
+
+
+def test_plan_path_is_the_planned_spray_positions_ahead(run: RunLog, bags: list[Path]) -> None:
+    """Without recorded plans, each /vinespray/plan path is p_S* over the next MPC horizon."""
+    c = run.columns
+    mpc = run.config.mpc
+    for t_ns, path in _ros1_messages(bags[0])["/vinespray/plan"]:
+        t = t_ns * 1e-9
+        xz = np.array([[p.pose.position.x, p.pose.position.z] for p in path.poses])
+        assert path.header.frame_id == "odom"
+        assert {p.pose.position.y for p in path.poses} == {run.config.robot.canopy_y}
+        expected = []
+        for j in range(mpc.horizon + 1):  # the step at or after each MPC step ahead
+            k = int(np.searchsorted(c["t"], t + j * mpc.dt - 1e-9))
+            if k < c["t"].size and np.isfinite(c["p_star"][k]).all():
+                expected.append(c["p_star"][k])
+        np.testing.assert_array_equal(xz, np.array(expected).reshape(-1, 2))
+
+
+def test_recorded_plans_are_written_as_given(run: RunLog, tmp_path: Path) -> None:
+    plans = [(0.5, np.array([[1.0, 0.6], [1.1, 0.7]])), (1.25, np.array([[2.0, 0.8]]))]
+    path = bag.write_ros1_bag(run, tmp_path / "run.bag", plans=plans)
+    got = _ros1_messages(path)["/vinespray/plan"]
+    assert [t for t, _ in got] == [500_000_000, 1_250_000_000]
+    xz = [[(p.pose.position.x, p.pose.position.z) for p in m.poses] for _, m in got]
+    assert xz == [[(1.0, 0.6), (1.1, 0.7)], [(2.0, 0.8)]]
+
+
+def test_files_are_compressed_and_progress_is_reported(run: RunLog, bags: list[Path]) -> None:
+    data = bags[0].read_bytes()  # each chunk record's header names its compression
+    assert b"compression=bz2" in data and b"compression=none" not in data
+    mcap_reader = pytest.importorskip("mcap.reader", reason="needs the mcap library")
+    with open(bags[1], "rb") as fh:
+        summary = mcap_reader.make_reader(fh).get_summary()
+        assert summary is not None
+        assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
+    # the progress goes up from 0 to 1 in small steps
+    assert PROGRESS[-1] == 1.0 and PROGRESS == sorted(PROGRESS)
+    assert len(PROGRESS) >= 50 and np.diff(PROGRESS).max() <= 0.05
 
 
 def test_start_time_shifts_every_stamp(run: RunLog, tmp_path: Path) -> None:
@@ -132,10 +185,10 @@ def test_diagnostics_follow_the_status(run: RunLog, bags: list[Path]) -> None:
     stopping = [e for e in entries if {kv.key: kv.value for kv in e.values}["status"] == "stopping"]
     assert stopping and all(e.level == 2 for e in stopping)  # ERROR
     assert "stop requested" in stopping[0].message
-    # and at least every STATUS_PERIOD in between
-    dt = run.config.controller.control_dt
-    assert np.diff(times).max() <= bag.STATUS_PERIOD + dt + 1e-9
-    assert times[-1] >= run.columns["t"][-1] - bag.STATUS_PERIOD - dt
+    # and at least every 1 / STATUS_RATE in between
+    dt, period = run.config.controller.control_dt, 1.0 / bag.STATUS_RATE
+    assert np.diff(times).max() <= period + dt + 1e-9
+    assert times[-1] >= run.columns["t"][-1] - period - dt
     assert Status.STOPPED.value in {e.status.value for e in run.events}
 
 
@@ -166,6 +219,7 @@ def test_mcap_read_by_the_mcap_library(run: RunLog, bags: list[Path]) -> None:
                 q.append(msg.position)
     n = run.columns["t"].size
     assert all(counts[topic] == n for topic in PER_STEP)
+    assert counts["/vinespray/plan"] > 0
     np.testing.assert_array_equal(np.array(q), run.columns["q_true"])
 
 
