@@ -2,13 +2,18 @@
 
     vinespray-ros controller [ROS remappings and _param:=value ...]
     vinespray-ros sim        [ROS remappings and _param:=value ...]
-    vinespray-ros launch sim.launch row:=examples/rows/demo_row.yaml [roslaunch args ...]
+    vinespray-ros launch sim.launch row:=examples/rows/demo_row.yaml [name:=value ...]
+    vinespray-ros launch --help | launch FILE --help
     vinespray-ros launch-dir
 
-``launch`` runs Debian's ``roslaunch`` on one of the bundled launch files (or any path) with the
-bundled ``vinespray_ros`` package on ``ROS_PACKAGE_PATH`` and this Python for the nodes; relative
-paths given as ``row:=``, ``config:=``, ``log_dir:=`` or ``robot_log:=`` are made absolute (the
-nodes run in ``ROS_HOME``). Errors are one line on stderr, exit code 2 for bad input.
+``launch`` runs Debian's roslaunch (its Python API) on one of the bundled launch files (or any
+path) with the bundled ``vinespray_ros`` package on ``ROS_PACKAGE_PATH`` and this Python for the
+nodes. It first checks the arguments against the file's ``<arg>`` list and loads the row and the
+configuration as the nodes will (a bad one: exit 2 with a one-line error, before anything
+starts); relative paths given as ``row:=``, ``config:=``, ``log_dir:=`` or ``robot_log:=`` are
+made absolute (the nodes run in ``ROS_HOME``). The launch ends when the controller node exits
+(``exit_when_done:=true``: after the row), with the controller's exit code. Errors are one line
+on stderr, exit code 2 for bad input.
 """
 
 from __future__ import annotations
@@ -17,8 +22,11 @@ import logging
 import os
 import shutil
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
+from xml.etree import ElementTree
 
 from vinespray.errors import VinesprayError
 
@@ -43,35 +51,164 @@ def _absolute_args(args: Sequence[str]) -> list[str]:
     return out
 
 
-def launch(args: Sequence[str]) -> int:
-    """Exec roslaunch on a bundled launch file (by name) or a path."""
-    if not args:
-        return _fail("launch needs a launch file: " + ", ".join(_launch_files()))
-    roslaunch = shutil.which("roslaunch")
-    if roslaunch is None:
-        return _fail("roslaunch not found: install ROS 1 (tools/install-ros.sh)")
+def _launch_files() -> list[str]:
+    return sorted(p.name for p in LAUNCH_DIR.glob("*.launch"))
+
+
+class LaunchArg(NamedTuple):
+    """One ``<arg>`` of a launch file."""
+
+    name: str
+    default: str | None  # None: required
+    doc: str
+
+
+def launch_args(path: Path) -> list[LaunchArg]:
+    """The ``<arg>`` elements of the launch file at ``path`` (its top level)."""
+    try:
+        root = ElementTree.parse(path).getroot()
+    except (OSError, ElementTree.ParseError) as exc:
+        raise VinesprayError(f"{path}: not a launch file ({exc})") from None
+    return [
+        LaunchArg(a.get("name", ""), a.get("default", a.get("value")), a.get("doc", ""))
+        for a in root.findall("arg")
+    ]
+
+
+def controller_nodes(path: Path) -> list[str]:
+    """Names of the launch file's vinespray controller nodes (``args="controller"``)."""
+    root = ElementTree.parse(path).getroot()
+    return [
+        n.get("name", "")
+        for n in root.iter("node")
+        if n.get("type") == "vinespray_node" and (n.get("args") or "").split()[:1] == ["controller"]
+    ]
+
+
+def launch_help(path: Path | None = None) -> str:
+    """``vinespray-ros launch --help``: the usage and each launch file's arguments."""
+    lines = [
+        "usage: vinespray-ros launch FILE [name:=value ...]",
+        "",
+        "Runs roslaunch on FILE (a bundled launch file by name, or a path) after checking the",
+        "row and configuration; the launch ends when the controller node exits (after the row",
+        "with exit_when_done:=true), with the controller's exit code. Exit 2: bad input.",
+        "",
+    ]
+    for file in [path] if path is not None else [LAUNCH_DIR / f for f in _launch_files()]:
+        lines.append(f"{file.name}:")
+        for arg in launch_args(file):
+            default = "(required)" if arg.default is None else f"[{arg.default!s}]"
+            lines.append(f"  {arg.name + ':=':20s} {arg.doc} {default}".rstrip())
+        lines.append("")
+    return "\n".join(lines).rstrip()
+
+
+def _parse_launch(args: Sequence[str]) -> tuple[Path, dict[str, str]]:
+    """The launch file and its ``name:=value`` arguments (paths made absolute), checked."""
     name, rest = args[0], _absolute_args(args[1:])
     path = LAUNCH_DIR / name if (LAUNCH_DIR / name).is_file() else Path(name)
     if not path.is_file():
-        return _fail(f"{name}: no such launch file (bundled: {', '.join(_launch_files())})")
-    env = dict(os.environ)
-    pkg_path = str(LAUNCH_DIR.parent)
-    env["ROS_PACKAGE_PATH"] = os.pathsep.join(
-        p for p in (pkg_path, env.get("ROS_PACKAGE_PATH", "")) if p
+        raise VinesprayError(f"{name}: no such launch file (bundled: {', '.join(_launch_files())})")
+    known = {a.name: a for a in launch_args(path)}
+    values: dict[str, str] = {}
+    for arg in rest:
+        key, sep, value = arg.partition(":=")
+        if not sep:
+            raise VinesprayError(f"{arg!r}: expected name:=value (see vinespray-ros launch --help)")
+        if key not in known:
+            raise VinesprayError(
+                f"{key}:={value}: {path.name} has no argument {key!r} "
+                f"(it has {', '.join(known)})"
+            )
+        values[key] = value
+    for arg in known.values():
+        if arg.default is None and arg.name not in values:
+            raise VinesprayError(f"{path.name} needs {arg.name}:=... ({arg.doc})")
+    return path, values
+
+
+def check_launch_inputs(values: dict[str, str]) -> None:
+    """Load the row and the configuration named by a launch's arguments, as the nodes will;
+    a bad one raises the :class:`VinesprayError` the node would have died of."""
+    from vinespray.config import run_config
+    from vinespray.row.io import load_row
+
+    if values.get("row"):
+        load_row(values["row"])
+    run_config(values.get("config") or "", preset=values.get("preset") or "default")
+
+
+def launch(args: Sequence[str]) -> int:
+    """Run roslaunch on a bundled launch file (by name) or a path, until the controller exits."""
+    if not args or args[0] in ("-h", "--help"):
+        print(launch_help())
+        return 0
+    if any(a in ("-h", "--help") for a in args[1:]):
+        path, _ = _parse_launch(args[:1])
+        print(launch_help(path))
+        return 0
+    path, values = _parse_launch(args)
+    check_launch_inputs(values)
+    if shutil.which("roslaunch") is None:
+        raise VinesprayError("roslaunch not found: install ROS 1 (tools/install-ros.sh)")
+    os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join(
+        p for p in (str(LAUNCH_DIR.parent), os.environ.get("ROS_PACKAGE_PATH", "")) if p
     )
-    env["VINESPRAY_PYTHON"] = sys.executable
-    os.execve(roslaunch, [roslaunch, str(path), *rest], env)
-    return 0  # not reached
+    os.environ["VINESPRAY_PYTHON"] = sys.executable
+    return _run_roslaunch(path, [f"{k}:={v}" for k, v in values.items()])
 
 
-def _launch_files() -> list[str]:
-    return sorted(p.name for p in LAUNCH_DIR.glob("*.launch"))
+def _run_roslaunch(path: Path, argv: list[str]) -> int:
+    """roslaunch's own parent process (its Python API), ended when a controller node exits:
+    none of the nodes is ``required`` (whose exit roslaunch reports as a "REQUIRED process has
+    died!" failure banner even when it finished cleanly)."""
+    import roslaunch
+    import roslaunch.parent
+    import roslaunch.pmon
+    import roslaunch.rlutil
+
+    controllers = controller_nodes(path)
+    ended: list[int] = []
+
+    class _Listener(roslaunch.pmon.ProcessListener):  # type: ignore[misc]
+        def process_died(self, process_name: str, exit_code: int | None) -> None:
+            if process_name.rsplit("-", 1)[0] in controllers:
+                ended.append(0 if exit_code is None else int(exit_code))
+
+    uuid = roslaunch.rlutil.get_or_generate_uuid(None, False)
+    roslaunch.configure_logging(uuid)
+    parent = roslaunch.parent.ROSLaunchParent(
+        uuid, [(str(path), argv)], process_listeners=[_Listener()]
+    )
+    parent.start()
+    try:
+        while not ended and not parent.runner.pm.is_shutdown:
+            parent.spin_once()
+            time.sleep(0.05)
+    finally:
+        parent.shutdown()
+    if ended:
+        code = ended[0]
+        sys.stderr.write(
+            f"vinespray-ros: the controller exited ({'cleanly' if code == 0 else f'code {code}'});"
+            " the launch is shut down\n"
+        )
+        return code
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``vinespray-ros``; returns the exit code."""
     full = list(sys.argv if argv is None else ["vinespray-ros", *argv])
     words = [a for a in full[1:] if ":=" not in a]
+    if words and words[0] == "launch":
+        try:
+            return launch(full[full.index("launch") + 1 :])
+        except VinesprayError as exc:
+            return _fail(str(exc))
+        except KeyboardInterrupt:
+            return 130
     if not words or words[0] in ("-h", "--help"):
         print(__doc__ if words else USAGE)
         return 0 if words else EXIT_BAD_INPUT
@@ -79,8 +216,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     if command == "launch-dir":
         print(LAUNCH_DIR)
         return 0
-    if command == "launch":
-        return launch(full[full.index("launch") + 1 :])
     if command not in ("controller", "sim"):
         return _fail(f"unknown command {command!r}; {USAGE}")
     logging.basicConfig(level=logging.INFO, format="vinespray: %(levelname)s: %(message)s")

@@ -9,21 +9,21 @@
   <arg name="odom_offset" default="0.0" doc="[m] row x of the odometry origin"/>
   <arg name="log_dir" default="" doc="the controller writes its run log here"/>
   <arg name="bag" default="false" doc="also write run.bag and run.mcap into log_dir"/>
-  <arg name="exit_when_done" default="false" doc="end the launch when the row is finished"/>
+  <arg name="exit_when_done" default="false" doc="the controller exits after the row (vinespray-ros launch then ends the launch)"/>
   <arg name="sim" default="false" doc="start the bundled simulated robot instead of hardware"/>
   <arg name="plant" default="physics" doc="with sim:=true: kinematic or physics"/>
   <arg name="lockstep" default="false" doc="with sim:=true: the robot waits for each step"/>
 
-  <arg name="joint_states" default="/my_gen3/joint_states"/>
-  <arg name="joint_command" default="/my_gen3/joint_group_velocity_controller/command"/>
-  <arg name="odom" default="/viv/viv_velocity_controller/odom"/>
-  <arg name="cmd_vel" default="/viv/viv_velocity_controller/cmd_vel"/>
-  <arg name="pump" default="/sprayer/pump"/>
+  <arg name="joint_states" default="/my_gen3/joint_states" doc="remap: arm encoders"/>
+  <arg name="joint_command" default="/my_gen3/joint_group_velocity_controller/command" doc="remap: joint velocities"/>
+  <arg name="odom" default="/viv/viv_velocity_controller/odom" doc="remap: base odometry"/>
+  <arg name="cmd_vel" default="/viv/viv_velocity_controller/cmd_vel" doc="remap: base velocity"/>
+  <arg name="pump" default="/sprayer/pump" doc="remap: pump on/off"/>
 
   <param name="/use_sim_time" value="$(arg sim)"/>
 
   <node pkg="vinespray_ros" type="vinespray_node" name="spray_controller" args="controller"
-        output="screen" required="$(arg exit_when_done)">
+        output="screen">
     <remap from="joint_states" to="$(arg joint_states)"/>
     <remap from="joint_group_velocity_controller/command" to="$(arg joint_command)"/>
     <remap from="odom" to="$(arg odom)"/>

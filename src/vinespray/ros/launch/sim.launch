@@ -10,7 +10,7 @@
   <arg name="log_dir" default="" doc="the controller writes its run log here"/>
   <arg name="bag" default="false" doc="also write run.bag and run.mcap into log_dir"/>
   <arg name="robot_log" default="" doc="the robot writes its own log (.npz) here"/>
-  <arg name="exit_when_done" default="false" doc="end the launch when the row is finished"/>
+  <arg name="exit_when_done" default="false" doc="the controller exits after the row (vinespray-ros launch then ends the launch)"/>
 
   <param name="/use_sim_time" value="true"/>
 
@@ -24,7 +24,7 @@
   </node>
 
   <node pkg="vinespray_ros" type="vinespray_node" name="controller" args="controller"
-        output="screen" required="$(arg exit_when_done)">
+        output="screen">
     <param name="row" value="$(arg row)"/>
     <param name="config" value="$(arg config)"/>
     <param name="log_dir" value="$(arg log_dir)"/>
