@@ -11,6 +11,7 @@ import dataclasses
 import importlib.util
 import json
 import math
+import os
 import shutil
 import signal
 import subprocess
@@ -27,10 +28,14 @@ import pytest
 from conftest import build
 from vinespray.config import RunConfig
 from vinespray.controller import Status
+from vinespray.controller.types import Fault
 from vinespray.report.metrics import run_metrics
+from vinespray.report.run_report import evaluate
 from vinespray.report.trajectory import read_trajectory_csv
+from vinespray.robot import Gen3Sprayer
 from vinespray.ros.local import LocalRos
 from vinespray.row.io import load_row
+from vinespray.runlog import RunLog, read_log, spray_poses
 from vinespray.sim.loop import simulate
 
 try:
@@ -51,6 +56,11 @@ ROOT = Path(__file__).resolve().parents[1]
 SHORT_ROW = ROOT / "tests" / "data" / "short_row.yaml"
 JOINTS = [f"joint_{i}" for i in range(1, 8)]
 WAIT = 150.0  # [s] wall-time guard for a whole run (a hung test fails instead of blocking)
+#: A lockstep run over ROS (both nodes with ~lockstep) is the in-process run of the same row step
+#: for step, up to the log's CSV rounding (9 significant digits): docs/ros.md "Lockstep accuracy"
+CSV_ATOL = 2e-8  # [m, rad, rad/s, m/s]
+#: the simulator's modules the controller node may import: the settings in RunConfig
+SIM_SETTINGS = {"vinespray.sim", "vinespray.sim.config"}
 
 
 # ------------------------------------------------------------------ pure parts (no master)
@@ -282,11 +292,13 @@ def _wait_for(what: str, condition: Any, system: RosSystem, timeout: float = WAI
     raise AssertionError(f"timed out waiting for {what}; controller: {system.output('controller')}")
 
 
-def _in_process() -> tuple[Any, dict[str, Any]]:
+@pytest.fixture(scope="module")
+def in_process() -> tuple[RunLog, dict[str, Any]]:
+    """The short row in-process on the kinematic plant, with its metrics (spray included)."""
     cfg = RunConfig()
     cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, plant="kinematic"))
     run = simulate(cfg, load_row(SHORT_ROW))
-    return run, run_metrics(run)
+    return run, evaluate(run)[0]
 
 
 def _print_latency(label: str, ros: dict[str, Any], robot_ms: np.ndarray) -> None:
@@ -304,55 +316,89 @@ def _print_latency(label: str, ros: dict[str, Any], robot_ms: np.ndarray) -> Non
 # ------------------------------------------------------------------ the whole row over ROS
 
 
-def test_short_row_over_ros_matches_the_in_process_run(
-    ros_sim_time: RosSystem, tmp_path: Path
-) -> None:
-    system = ros_sim_time
-    log_dir, robot_log = tmp_path / "run", tmp_path / "robot.npz"
-    status = system.probe(inject_at=3.0)
-    system.node(
-        "robot", "sim", f"_row:={SHORT_ROW}", "_plant:=kinematic", "_lockstep:=true",
-        f"_log:={robot_log}",
-    )  # fmt: skip
-    bags = importlib.util.find_spec("rosbags") is not None
-    controller = system.node(
-        "controller", "controller", f"_row:={SHORT_ROW}", f"_log_dir:={log_dir}",
-        "_exit_when_done:=true", f"_bag:={str(bags).lower()}",
-    )  # fmt: skip
-    _wait_for("the row to finish", lambda: controller.poll() is not None, system)
-    assert controller.returncode == 0, system.output("controller")
-    assert system.stop("robot") == 0, system.output("robot")
+@pytest.fixture(scope="module")
+def ros_row(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SimpleNamespace]:
+    """The short row over ROS: the robot node (kinematic plant, lockstep on sim time) and the
+    controller node writing its run log (and bags, with rosbags) into ``log_dir``; stale
+    messages injected at tau = 3 s."""
+    tmp = tmp_path_factory.mktemp("ros_row")
+    system = RosSystem(tmp, sim_time=True)
+    try:
+        log_dir, robot_log = tmp / "run", tmp / "robot.npz"
+        status = system.probe(inject_at=3.0)
+        system.node(
+            "robot", "sim", f"_row:={SHORT_ROW}", "_plant:=kinematic", "_lockstep:=true",
+            f"_log:={robot_log}",
+        )  # fmt: skip
+        bags = importlib.util.find_spec("rosbags") is not None
+        controller = system.node(
+            "controller", "controller", f"_row:={SHORT_ROW}", f"_log_dir:={log_dir}",
+            "_exit_when_done:=true", f"_bag:={str(bags).lower()}", "_lockstep:=true",
+        )  # fmt: skip
+        _wait_for("the row to finish", lambda: controller.poll() is not None, system)
+        assert controller.returncode == 0, system.output("controller")
+        assert system.stop("robot") == 0, system.output("robot")
+        yield SimpleNamespace(
+            log_dir=log_dir,
+            robot=dict(np.load(robot_log)),
+            status=_statuses(status),
+            bags=bags,
+            output=system.output("controller"),
+        )
+    finally:
+        system.close()
 
-    run, expected = _in_process()
-    got = json.loads((log_dir / "metrics.json").read_text())
-    assert got["finished"]
+
+def _true_spray_path(run: RunLog, robot: dict[str, np.ndarray]) -> np.ndarray:
+    """(K, 3) [m] world spray positions of the robot node's true states."""
+    return spray_poses(robot["q"], robot["p_base"], Gen3Sprayer(run.config.robot))[0]
+
+
+def test_short_row_over_ros_matches_the_in_process_run(
+    ros_row: SimpleNamespace, in_process: tuple[RunLog, dict[str, Any]]
+) -> None:
+    run, expected = in_process
+    ros = read_log(ros_row.log_dir)
+    # over ROS the log holds what the controller measured, and no truth
+    assert ros.source == "ros" and not ros.has_truth
+    assert not any(name.endswith("_true") for name in ros.columns)
+    np.testing.assert_array_equal(ros.best("q"), ros.columns["q_meas"])
+    got = run_metrics(ros)
+    assert got["finished"] and ros.events[-1].status is Status.FINISHED
     assert got["duration_s"] == pytest.approx(expected["duration_s"], abs=0.1)
     speed, speed_ref = got["base_speed_mps"], expected["base_speed_mps"]
     for key in ("mean", "gaps_mean", "tallest_foliage_mean"):
         assert speed[key] == pytest.approx(speed_ref[key], rel=0.01), key
-    # tracking as the controller measured it: the same within 1 mm RMS (over ROS, a step
-    # sometimes runs on the previous step's state: feedback and clock arrive on two topics)
+    # step for step the in-process run: the same steps, measurements, commands and plans (the
+    # controller waits for the state stamped at each step's time: ~lockstep)
+    a, b = ros.columns, run.columns
+    assert a["t"].size == b["t"].size
+    np.testing.assert_allclose(a["tau"], b["tau"], rtol=0, atol=1e-9)
+    for name in ("q_meas", "p_base_meas", "p_spray_meas", "qdot_cmd", "v_base_cmd", "p_star"):
+        np.testing.assert_allclose(a[name], b[name], rtol=0, atol=CSV_ATOL, err_msg=name)
+    np.testing.assert_array_equal(a["pump"], b["pump"])
+    np.testing.assert_array_equal(a["status"], b["status"])
+    assert np.isfinite(a["q_meas"][0]).all()  # the first step already had the state
+    # and so the same tracking, against p_S* and against the reference
     for against in ("vs_optimal", "vs_reference"):
-        rms = got["tracking_mm"][against]["rms"]["total"]
-        rms_ref = expected["tracking_mm"][against]["rms"]["total"]
-        assert abs(rms - rms_ref) <= 1.0, (against, rms, rms_ref)
+        for stat in ("rms", "max"):
+            value = got["tracking_mm"][against][stat]["total"]
+            ref = expected["tracking_mm"][against][stat]["total"]
+            assert value == pytest.approx(ref, abs=1e-4), (against, stat)
     assert got["safety"]["stops"] == 0 and sum(got["limits"].values()) == 0
+    timing = ros.extra["ros"]
+    age = read_trajectory_csv(ros_row.log_dir / "timing.csv")
+    assert (age["t"] - age["fb_t"] == 0).all()  # every step on the state of its own time
 
-    # the robot's true spray path: the in-process one, up to the later start: within 0.5 mm RMS
-    # and 5 mm at worst (a step that ran on the previous state is corrected by the next ones)
-    robot = np.load(robot_log)
-    arm, _, _ = build(run.config, run.row)
-    p = np.array([arm.spray_position(q) for q in robot["q"]]) + arm.mount_offset
-    p[:, 0] += robot["p_base"]
-    dt = run.config.controller.control_dt
-    errors = []
-    for shift in range(10):
-        idx = np.searchsorted(run.columns["t"], robot["t"] - shift * dt - 1e-9)
-        ok = idx < run.columns["t"].size
-        e = np.linalg.norm(p[ok] - run.columns["p_spray"][idx[ok]], axis=1)
-        errors.append((float(np.sqrt(np.mean(e**2))), float(e.max())))
-    rms, worst = min(errors)
-    assert rms <= 0.5e-3 and worst <= 5e-3, errors
+    # the robot's true spray path is the in-process one, from the controller's first step on
+    # (the robot stands still until then)
+    robot = ros_row.robot
+    p = _true_spray_path(run, robot)
+    k0 = int(np.searchsorted(robot["t"], ros.columns["t"][0] - 1e-9))
+    n = min(p.shape[0] - k0, b["t"].size)
+    error = np.linalg.norm(p[k0 : k0 + n] - b["p_spray_true"][:n], axis=1)
+    assert error.max() <= 1e-9, error.max()
+    assert np.abs(p[:k0] - b["p_spray_true"][0]).max() <= 1e-12
     # the pump topic, as the robot received it, follows the foliage under the spray frame
     inside = run.row.contains(p[:, 0], p[:, 2])
     pump = robot["pump"] > 0.5
@@ -360,20 +406,68 @@ def test_short_row_over_ros_matches_the_in_process_run(
     assert (pump == inside).mean() >= 0.99
 
     # stale messages injected mid-row were rejected, and the status said so
-    statuses = _statuses(status)
+    statuses = ros_row.status
     assert {"injected": 5} in statuses
     last = [s for s in statuses if "status" in s][-1]
     assert last["status"] == "finished" and last["level"] == 0
     assert int(last["rejected_joint_states"]) >= 5 and int(last["rejected_odometry"]) >= 5
-    if bags:  # the ROS run's log also went into a ROS 1 bag and an MCAP file
-        assert got["bags"] == [str(log_dir / "run.bag"), str(log_dir / "run.mcap")]
+    if ros_row.bags:  # the ROS run's log also went into a ROS 1 bag and an MCAP file
         from rosbags.rosbag1 import Reader
 
-        with Reader(log_dir / "run.bag") as bag:
+        with Reader(ros_row.log_dir / "run.bag") as bag:
             counts = {c.topic: c.msgcount for c in bag.connections}
-        assert counts["/joint_states"] == got["ros"]["steps"]
-    _print_latency("lockstep, sim time", got["ros"], robot["command_ms"])
-    print(f"true spray path vs in-process: {1e3 * rms:.3f} mm RMS, {1e3 * worst:.3f} mm max")
+        assert counts["/joint_states"] == int(np.isfinite(ros.columns["q_meas"]).all(axis=1).sum())
+        assert counts["/cmd_vel"] == timing["steps"]
+        assert counts["/vinespray/plan"] >= 0.9 * ros.sim_time_s * 2.0  # at ~viz_rate 2 Hz
+        assert (ros_row.log_dir / "run.mcap").is_file()
+    _print_latency("lockstep, sim time", timing, robot["command_ms"])
+    print(f"true spray path vs in-process: {1e3 * error.max():.2e} mm max")
+
+
+def test_report_turns_the_ros_log_into_a_full_report(
+    ros_row: SimpleNamespace, in_process: tuple[RunLog, dict[str, Any]], tmp_path: Path
+) -> None:
+    """`vinespray report LOG_DIR` on the controller node's ~log_dir: report.md, metrics.json with
+    the spray section (from the measured spray frame and pump), the figures."""
+    out = tmp_path / "report"
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    done = subprocess.run(
+        [sys.executable, "-m", "vinespray.cli", "report", str(ros_row.log_dir), "--out", str(out)],
+        env=env, capture_output=True, text=True, timeout=300, check=False,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "finished" in done.stdout and "coverage" in done.stdout
+    metrics = json.loads((out / "metrics.json").read_text())
+    _, expected = in_process
+    spray, spray_ref = metrics["spray"], expected["spray"]
+    assert spray["coverage"] == pytest.approx(spray_ref["coverage"], abs=0.005)
+    assert spray["waste"] == pytest.approx(spray_ref["waste"], abs=0.01)
+    report = (out / "report.md").read_text()
+    figures = sorted(p.name for p in out.glob("*.png"))
+    assert len(figures) >= 5
+    for name in figures:
+        assert f"({name})" in report
+    assert "vinespray ros run" in report
+    # the report's folder is itself a run log: the same columns again
+    again = read_log(out)
+    np.testing.assert_array_equal(
+        again.columns["q_meas"], read_log(ros_row.log_dir).columns["q_meas"]
+    )
+
+
+def test_the_controller_node_imports_nothing_from_the_simulator() -> None:
+    code = (
+        "import sys, vinespray.ros.controller_node, vinespray.ros.runlog; "
+        "print('\\n'.join(m for m in sys.modules if m.startswith('vinespray.sim')))"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+    done = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
+    imported = set(done.stdout.split())
+    # vinespray.config's RunConfig holds the simulator's settings dataclass (SimConfig): plain
+    # settings, no plant, sensors or physics
+    assert imported <= SIM_SETTINGS, imported - SIM_SETTINGS
 
 
 @pytest.mark.parametrize("clock", ["sim_time", "wall_time"])
@@ -414,23 +508,25 @@ def test_robot_killed_mid_row_stops_the_controller(
     assert deadline in system.output("controller"), system.output("controller")
 
     # the controller's own log: it stopped at its first step with feedback older than the time-out
-    c = read_trajectory_csv(log_dir / "trajectory.csv")
+    ros = read_log(log_dir)
+    c = ros.columns
     timing = read_trajectory_csv(log_dir / "timing.csv")
-    events = json.loads((log_dir / "events.json").read_text())
-    codes = {s: i for i, s in enumerate(Status)}
     status_col = c["status"].astype(int)
-    running = status_col <= codes[Status.DEGRADED]
+    running = status_col <= Status.DEGRADED.code
     k_stop = int(np.nonzero(running)[0].max()) + 1  # the first step of the final stop
-    stopping = (codes[Status.STOPPING], codes[Status.STOPPED])
+    stopping = (Status.STOPPING.code, Status.STOPPED.code)
     assert np.isin(status_col[k_stop:], stopping).all()
     assert c["tau"][k_stop] >= 3.0
     timeout = RunConfig().controller.safety.feedback_timeout
     age = timing["t"] - timing["fb_t"]
     assert age[k_stop] > timeout
     assert (age[:k_stop][np.isfinite(age[:k_stop])] <= timeout + 1e-6).all()  # CSV rounding
-    stop_events = [e for e in events if e[1] == "stopping" and e[0] > c["t"][k_stop] - 1e-6]
-    assert stop_events[0][0] == pytest.approx(c["t"][k_stop])
-    assert stop_events[0][2].startswith("stale feedback")
+    stop_events = [
+        e for e in ros.events if e.status is Status.STOPPING and e.t > c["t"][k_stop] - 1e-6
+    ]
+    assert stop_events[0].t == pytest.approx(c["t"][k_stop])
+    assert stop_events[0].reason.startswith("stale feedback")
+    assert stop_events[0].fault is Fault.STALE_FEEDBACK
     # no step after the robot's death used a measurement it had not sent
     robot = np.load(robot_log) if robot_log.exists() else None
     assert robot is None  # SIGKILL: the robot could not write its log
@@ -440,7 +536,7 @@ def test_robot_killed_mid_row_stops_the_controller(
     assert not c["pump"][after].any()
     v = np.abs(c["v_base_cmd"][after])
     assert (np.diff(v) <= 1e-12).all()
-    qdot = np.column_stack([c[f"qdot_cmd_{i}"] for i in range(1, 8)])[after]
+    qdot = c["qdot_cmd"][after]
     assert (np.diff(np.abs(qdot).max(axis=1)) <= 1e-12).all()
     assert v[-1] == 0.0 and not qdot[-1].any()
     reaction = timing["t"][k_stop] - np.nanmax(timing["fb_t"][: k_stop + 1])
@@ -510,14 +606,65 @@ def test_sim_launch_file_runs_the_whole_row(ros_sim_time: RosSystem, tmp_path: P
         "exit_when_done:=true",
     )  # fmt: skip
     _wait_for("roslaunch to end with the row", lambda: proc.poll() is not None, system)
-    metrics = json.loads((log_dir / "metrics.json").read_text())
-    assert metrics["finished"], system.output("launch")
+    output = system.output("launch", tail=20_000)
+    assert proc.returncode == 0, output
+    # a clean finish ends the launch without roslaunch's failure banner
+    assert "REQUIRED process" not in output and "has died" not in output, output
+    assert "the controller exited (cleanly)" in output
+    run = read_log(log_dir)
+    assert run.finished and run.source == "ros", output
     cfg = RunConfig()
     expected = simulate(
         cfg.replace(sim=dataclasses.replace(cfg.sim, plant="kinematic")), load_row(row)
     )
-    assert metrics["duration_s"] == pytest.approx(expected.sim_time_s, abs=0.1)
-    assert metrics["row"]["name"] == "tiny-row"
+    assert run.sim_time_s == pytest.approx(expected.sim_time_s, abs=0.1)
+    assert run.row.name == "tiny-row"
+
+
+def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "vinespray.ros.cli", *args],
+        env=env or {**os.environ, "PYTHONPATH": str(ROOT / "src")},
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+
+
+def test_launch_checks_its_inputs_before_roslaunch(
+    ros_wall_time: RosSystem, tmp_path: Path
+) -> None:
+    """A missing or bad row or configuration, or an unknown argument: exit 2 with one line, and
+    no node is started (the master sees none)."""
+    bad_config = tmp_path / "bad.yaml"
+    bad_config.write_text("mpc:\n  horizon: 0\n")
+    row = tmp_path / "tiny_row.yaml"
+    row.write_text(TINY_ROW)
+    for args, message in (
+        (["sim.launch", "row:=/no/such/row.yaml"], "/no/such/row.yaml"),
+        (["sim.launch", f"row:={row}", f"config:={bad_config}"], "horizon"),
+        (["sim.launch"], "sim.launch needs row:="),
+        (["sim.launch", f"row:={row}", "plants:=physics"], "has no argument 'plants'"),
+        (["nope.launch"], "nope.launch: no such launch file"),
+    ):
+        done = _cli("launch", *args, env=ros_wall_time.env)
+        assert done.returncode == 2, (args, done.stdout, done.stderr)
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0], (args, lines)
+        assert lines[0].startswith("vinespray-ros: error: ")
+    code, _, (pubs, _, _) = ros_wall_time.master.getSystemState("/local")
+    assert code == 1 and not [t for t, nodes in pubs if set(nodes) - {"/rosout"}]
+
+
+def test_launch_help_lists_the_arguments() -> None:
+    done = _cli("launch", "--help")
+    assert done.returncode == 0 and done.stdout.startswith("usage: vinespray-ros launch")
+    assert "sim.launch:" in done.stdout and "paper_robot.launch:" in done.stdout
+    assert "row:=" in done.stdout and "lockstep:=" in done.stdout
+    one = _cli("launch", "sim.launch", "--help")
+    assert one.returncode == 0 and "sim.launch:" in one.stdout
+    assert "paper_robot.launch" not in one.stdout
 
 
 def test_paper_launch_file_uses_the_robot_names(ros_sim_time: RosSystem) -> None:

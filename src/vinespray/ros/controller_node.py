@@ -137,6 +137,12 @@ class ControllerNode:
     def on_timer(self, event: Any) -> None:
         """One control step on ROS time (the rospy timer)."""
         now = event.current_real.to_sec()
+        if self.settings.lockstep and not self.feedback.wait_for(
+            now, timeout=self.settings.lockstep_timeout
+        ):
+            rospy.logwarn_throttle(
+                5.0, f"lockstep: no state stamped {now:.3f} s within ~lockstep_timeout"
+            )
         with self._lock:
             last = self._last_now
             if last is not None and abs(now - last) <= 1e-9:

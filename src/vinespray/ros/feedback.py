@@ -37,6 +37,7 @@ class FeedbackAssembler:
         self._order = JointOrder(joints)
         self._offset = float(odom_offset)
         self._lock = threading.Lock()
+        self._fresh = threading.Condition(self._lock)  # notified on every accepted message
         self._joints: tuple[float, FloatArray, float] | None = None  # (t, q, arrival)
         self._odom: tuple[float, float, float, float] | None = None  # (t, p, v, arrival)
         self._feedback: Feedback | None = None
@@ -72,6 +73,7 @@ class FeedbackAssembler:
                 return why
             self._joints = (t, q, arrival)
             self._feedback = None
+            self._fresh.notify_all()
         return ""
 
     def on_odometry(self, msg: Any, *, arrival: float) -> str:
@@ -85,6 +87,7 @@ class FeedbackAssembler:
                 return why
             self._odom = (t, p, v, arrival)
             self._feedback = None
+            self._fresh.notify_all()
         return ""
 
     def latest(self) -> Feedback | None:
@@ -97,6 +100,21 @@ class FeedbackAssembler:
                 self._feedback = Feedback(t=min(t_j, t_o), q=q, p_base=p, v_base=v)
                 self._arrival = max(a_j, a_o)
             return self._feedback
+
+    def wait_for(self, t: float, *, timeout: float) -> bool:
+        """Wait up to ``timeout`` [s] of wall time until both parts are stamped ``t`` [s] or
+        later (a lockstep simulator's state for the step at ``t``); True if they are."""
+
+        def fresh() -> bool:
+            eps = 1e-9
+            return (
+                self._joints is not None
+                and self._odom is not None
+                and min(self._joints[0], self._odom[0]) >= t - eps
+            )
+
+        with self._fresh:
+            return self._fresh.wait_for(fresh, timeout=timeout)
 
     @property
     def arrival(self) -> float:

@@ -57,6 +57,9 @@ class ControllerNodeSettings:
     status_rate: float = 10.0  # [Hz] diagnostics rate (also published on every change)
     viz_rate: float = 2.0  # [Hz] MPC plan path rate (0 = off); reference and band are latched
     clock_timeout: float = 0.5  # [s] wall time without a ROS time update before extrapolating
+    lockstep: bool = False  # wait for the robot's state stamped at each step's time (a lockstep
+    # simulator: the clock and the state arrive on different topics in no fixed order)
+    lockstep_timeout: float = 0.2  # [s] wall time to wait for it before stepping without it
     log_dir: str = ""  # write trajectory.csv, metrics.json, events.json here at the end
     bag: bool = False  # also write run.bag (ROS 1) and run.mcap (ROS 2, CDR) into log_dir
     exit_when_done: bool = False  # shut the node down once the row is finished
@@ -69,6 +72,7 @@ class ControllerNodeSettings:
         _require_rate("status_rate", self.status_rate, allow_zero=False)
         _require_rate("viz_rate", self.viz_rate, allow_zero=True)
         _require_rate("clock_timeout", self.clock_timeout, allow_zero=False)
+        _require_rate("lockstep_timeout", self.lockstep_timeout, allow_zero=False)
         require(not self.bag or bool(self.log_dir), "bag", self.bag, "needs ~log_dir")
 
 

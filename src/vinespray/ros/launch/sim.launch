@@ -6,7 +6,7 @@
   <arg name="config" default="" doc="run configuration (YAML); empty: defaults"/>
   <arg name="plant" default="kinematic" doc="robot model: kinematic or physics (MuJoCo)"/>
   <arg name="real_time_factor" default="1.0" doc="sim seconds per wall second (0: fastest)"/>
-  <arg name="lockstep" default="false" doc="the robot waits for each step's commands"/>
+  <arg name="lockstep" default="false" doc="deterministic: the robot waits for each step's commands, the controller for each step's state"/>
   <arg name="log_dir" default="" doc="the controller writes its run log here"/>
   <arg name="bag" default="false" doc="also write run.bag and run.mcap into log_dir"/>
   <arg name="robot_log" default="" doc="the robot writes its own log (.npz) here"/>
@@ -30,5 +30,6 @@
     <param name="log_dir" value="$(arg log_dir)"/>
     <param name="bag" value="$(arg bag)"/>
     <param name="exit_when_done" value="$(arg exit_when_done)"/>
+    <param name="lockstep" value="$(arg lockstep)"/>
   </node>
 </launch>
