@@ -59,6 +59,9 @@ WAIT = 150.0  # [s] wall-time guard for a whole run (a hung test fails instead o
 #: A lockstep run over ROS (both nodes with ~lockstep) is the in-process run of the same row step
 #: for step, up to the log's CSV rounding (9 significant digits): docs/ros.md "Lockstep accuracy"
 CSV_ATOL = 2e-8  # [m, rad, rad/s, m/s]
+#: [s] wall time either node waits for the other in lockstep: long, so that a busy machine never
+#: makes a node step without the other's message (which would change the run)
+LOCKSTEP_TIMEOUT = 10.0
 #: the simulator's modules the controller node may import: the settings in RunConfig
 SIM_SETTINGS = {"vinespray.sim", "vinespray.sim.config"}
 
@@ -184,8 +187,8 @@ def test_node_settings_from_parameters() -> None:
     assert got.joints == tuple(f"j{i}" for i in range(7)) and got.status_rate == 10.0
     with pytest.raises(ConfigError, match=r"parameter ~joints .*expected 7 names"):
         from_params(ControllerNodeSettings, {"row": "r.yaml", "joints": ["a"]})
-    with pytest.raises(ConfigError, match=r"parameter ~lockstep_timeout: unknown key"):
-        from_params(ControllerNodeSettings, {"row": "r.yaml", "lockstep_timeout": 1.0})
+    with pytest.raises(ConfigError, match=r"parameter ~real_time_factor: unknown key"):
+        from_params(ControllerNodeSettings, {"row": "r.yaml", "real_time_factor": 1.0})
     with pytest.raises(ConfigError, match=r"parameter ~row = '': a row file is required"):
         from_params(SimNodeSettings, {})
     with pytest.raises(ConfigError, match=r"parameter ~bag = True: needs ~log_dir"):
@@ -328,12 +331,13 @@ def ros_row(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SimpleNamespac
         status = system.probe(inject_at=3.0)
         system.node(
             "robot", "sim", f"_row:={SHORT_ROW}", "_plant:=kinematic", "_lockstep:=true",
-            f"_log:={robot_log}",
+            f"_log:={robot_log}", f"_lockstep_timeout:={LOCKSTEP_TIMEOUT}",
         )  # fmt: skip
         bags = importlib.util.find_spec("rosbags") is not None
         controller = system.node(
             "controller", "controller", f"_row:={SHORT_ROW}", f"_log_dir:={log_dir}",
             "_exit_when_done:=true", f"_bag:={str(bags).lower()}", "_lockstep:=true",
+            f"_lockstep_timeout:={LOCKSTEP_TIMEOUT}",
         )  # fmt: skip
         _wait_for("the row to finish", lambda: controller.poll() is not None, system)
         assert controller.returncode == 0, system.output("controller")
@@ -371,6 +375,9 @@ def test_short_row_over_ros_matches_the_in_process_run(
         assert speed[key] == pytest.approx(speed_ref[key], rel=0.01), key
     # step for step the in-process run: the same steps, measurements, commands and plans (the
     # controller waits for the state stamped at each step's time: ~lockstep)
+    timing = ros.extra["ros"]
+    age = read_trajectory_csv(ros_row.log_dir / "timing.csv")
+    assert (age["t"] - age["fb_t"] == 0).all()  # every step on the state of its own time
     a, b = ros.columns, run.columns
     assert a["t"].size == b["t"].size
     np.testing.assert_allclose(a["tau"], b["tau"], rtol=0, atol=1e-9)
@@ -386,9 +393,6 @@ def test_short_row_over_ros_matches_the_in_process_run(
             ref = expected["tracking_mm"][against][stat]["total"]
             assert value == pytest.approx(ref, abs=1e-4), (against, stat)
     assert got["safety"]["stops"] == 0 and sum(got["limits"].values()) == 0
-    timing = ros.extra["ros"]
-    age = read_trajectory_csv(ros_row.log_dir / "timing.csv")
-    assert (age["t"] - age["fb_t"] == 0).all()  # every step on the state of its own time
 
     # the robot's true spray path is the in-process one, from the controller's first step on
     # (the robot stands still until then)

@@ -269,6 +269,8 @@ def _samples(t: FloatArray, rate: float) -> FloatArray:
     step at or after each multiple of 1/rate from the first step (none for rate 0)."""
     if rate <= 0 or t.size == 0:
         return np.zeros(0, dtype=int)
+    if math.isinf(rate):
+        return np.arange(t.size)
     grid = np.arange(t[0], t[-1] + 1e-9, 1.0 / rate)
     return np.unique(np.searchsorted(t, grid - 1e-9))
 

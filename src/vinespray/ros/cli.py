@@ -118,8 +118,7 @@ def _parse_launch(args: Sequence[str]) -> tuple[Path, dict[str, str]]:
             raise VinesprayError(f"{arg!r}: expected name:=value (see vinespray-ros launch --help)")
         if key not in known:
             raise VinesprayError(
-                f"{key}:={value}: {path.name} has no argument {key!r} "
-                f"(it has {', '.join(known)})"
+                f"{key}:={value}: {path.name} has no argument {key!r} (it has {', '.join(known)})"
             )
         values[key] = value
     for arg in known.values():

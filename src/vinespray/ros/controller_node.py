@@ -24,8 +24,10 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 import rospy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
@@ -271,8 +273,9 @@ class ControllerNode:
         plan = self.ctl.plan_states  # (N+1, 6) planned MPC states, or None
         if plan is None:
             return
-        x = plan[:, 0] + plan[:, 1] - self.settings.odom_offset
-        z = plan[:, 2]
+        x_row, z = plan[:, 0] + plan[:, 1], plan[:, 2]
+        self.runlog.record_plan(now, np.column_stack([x_row, z]))
+        x = x_row - self.settings.odom_offset
         self.pub_plan.publish(
             path_msg(self._stamp(now), self.settings.frame_id, x, z, y=self.canopy_y)
         )
@@ -284,8 +287,15 @@ class ControllerNode:
                 self._written = True
                 return
             self._written = True
+            s = self.settings
             try:
-                run = self.runlog.write(self.settings.log_dir, bags=self.settings.bag)
+                run = self.runlog.write(
+                    s.log_dir,
+                    bags=s.bag,
+                    status_rate=s.status_rate,
+                    viz_rate=s.viz_rate,
+                    progress=_progress_log("writing run.bag and run.mcap"),
+                )
             except (VinesprayError, OSError) as exc:
                 rospy.logerr(f"could not write the run log to {self.settings.log_dir}: {exc}")
                 return
@@ -295,6 +305,20 @@ class ControllerNode:
             f"{timing['latency_ms']['median']:.2f} ms median, "
             f"{timing['latency_ms']['p99']:.2f} ms p99"
         )
+
+
+def _progress_log(what: str, *, period: float = 2.0) -> Callable[[float], None]:
+    """A ``progress(fraction)`` that logs ``what: NN %`` every ``period`` [s] of wall time (and
+    at the end)."""
+    state = {"next": time.monotonic() + period}
+
+    def say(fraction: float) -> None:
+        now = time.monotonic()
+        if now >= state["next"] or fraction >= 1.0:
+            state["next"] = now + period
+            rospy.loginfo(f"{what}: {100 * fraction:3.0f} %")
+
+    return say
 
 
 def read_settings() -> ControllerNodeSettings:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -50,6 +51,8 @@ class RosRunLog:
             source="ros",
         )
         self._timing: list[list[float]] = []
+        #: the MPC plans published on vinespray/plan: (log time [s], (N+1, 2) world [x, z] [m])
+        self.plans: list[tuple[float, FloatArray]] = []
         #: [s] whole second of the first step's ROS time; the log's times are relative to it
         #: (0 on sim time; on wall time it keeps the CSV's 9 digits for the fraction)
         self.t0: float | None = None
@@ -89,6 +92,12 @@ class RosRunLog:
             fb = fb._replace(t=fb.t - self.t0)
         return self._recorder.record(now, fb, cmd)
 
+    def record_plan(self, now: float, xz_world: FloatArray) -> None:
+        """Keep the MPC plan published at controller time ``now`` [s] (for the bags): its
+        planned spray positions, (N+1, 2) world [x, z] [m]."""
+        if self.t0 is not None:
+            self.plans.append((now - self.t0, np.array(xz_world, dtype=float)))
+
     def run(self) -> RunLog:
         """The recorded run (``wall_time_s`` from construction until now)."""
         return self._recorder.log(
@@ -113,9 +122,19 @@ class RosRunLog:
             "latency_ms": summary_stats(c["latency_ms"][new]),
         }
 
-    def write(self, out_dir: str | Path, *, bags: bool = False) -> RunLog:
+    def write(
+        self,
+        out_dir: str | Path,
+        *,
+        bags: bool = False,
+        status_rate: float = 10.0,
+        viz_rate: float = 2.0,
+        progress: Callable[[float], None] | None = None,
+    ) -> RunLog:
         """Write the run log (:func:`vinespray.runlog.write_log`) and ``timing.csv`` into
-        ``out_dir``, and ``run.bag``/``run.mcap`` if ``bags``; return the log."""
+        ``out_dir``, and ``run.bag``/``run.mcap`` if ``bags`` (diagnostics at ``status_rate``,
+        the recorded plans at ``viz_rate`` [Hz], as the node published them;
+        ``progress(fraction)`` follows their writing); return the log."""
         out = Path(out_dir)
         run = self.run()
         write_log(run, out)
@@ -123,6 +142,14 @@ class RosRunLog:
         if bags:
             from vinespray.report.bag import write_bags
 
-            write_bags(run, out, start_time=self.t0 or 0.0)
+            write_bags(
+                run,
+                out,
+                start_time=self.t0 or 0.0,
+                plans=self.plans,
+                status_rate=status_rate,
+                viz_rate=viz_rate,
+                progress=progress,
+            )
         log.info("wrote the run log to %s", out)
         return run
