@@ -104,12 +104,17 @@ def launch_help(path: Path | None = None) -> str:
     return "\n".join(lines).rstrip()
 
 
-def _parse_launch(args: Sequence[str]) -> tuple[Path, dict[str, str]]:
-    """The launch file and its ``name:=value`` arguments (paths made absolute), checked."""
-    name, rest = args[0], _absolute_args(args[1:])
+def _launch_path(name: str) -> Path:
+    """A bundled launch file by name, or a path."""
     path = LAUNCH_DIR / name if (LAUNCH_DIR / name).is_file() else Path(name)
     if not path.is_file():
         raise VinesprayError(f"{name}: no such launch file (bundled: {', '.join(_launch_files())})")
+    return path
+
+
+def _parse_launch(args: Sequence[str]) -> tuple[Path, dict[str, str]]:
+    """The launch file and its ``name:=value`` arguments (paths made absolute), checked."""
+    path, rest = _launch_path(args[0]), _absolute_args(args[1:])
     known = {a.name: a for a in launch_args(path)}
     values: dict[str, str] = {}
     for arg in rest:
@@ -144,8 +149,7 @@ def launch(args: Sequence[str]) -> int:
         print(launch_help())
         return 0
     if any(a in ("-h", "--help") for a in args[1:]):
-        path, _ = _parse_launch(args[:1])
-        print(launch_help(path))
+        print(launch_help(_launch_path(args[0])))
         return 0
     path, values = _parse_launch(args)
     check_launch_inputs(values)
