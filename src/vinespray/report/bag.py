@@ -54,6 +54,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 
 from vinespray.controller.types import FloatArray, Status
 from vinespray.errors import VinesprayError
@@ -69,6 +70,7 @@ REFERENCE_SAMPLE = 0.05  # [s] reference time between the reference path's point
 #: One MPC plan: its time [s] (run time, as the log's ``t``) and its (M, 2) world [x, z] [m].
 Plan = tuple[float, FloatArray]
 Compression = Literal["lz4", "bz2", "none"]
+IntArray = npt.NDArray[np.intp]
 
 _LEVELS = {"running": 0, "finished": 0, "degraded": 1, "stopping": 2, "stopped": 2}
 _DTYPES = {
@@ -264,7 +266,7 @@ def plans_from_columns(run: RunLog, times: FloatArray) -> list[Plan]:
     return plans
 
 
-def _samples(t: FloatArray, rate: float) -> FloatArray:
+def _samples(t: FloatArray, rate: float) -> IntArray:
     """Indices of the steps at times ``t`` [s] that a topic at ``rate`` [Hz] takes: the first
     step at or after each multiple of 1/rate from the first step (none for rate 0)."""
     if rate <= 0 or t.size == 0:

@@ -126,9 +126,9 @@ def _parse_launch(args: Sequence[str]) -> tuple[Path, dict[str, str]]:
                 f"{key}:={value}: {path.name} has no argument {key!r} (it has {', '.join(known)})"
             )
         values[key] = value
-    for arg in known.values():
-        if arg.default is None and arg.name not in values:
-            raise VinesprayError(f"{path.name} needs {arg.name}:=... ({arg.doc})")
+    for spec in known.values():
+        if spec.default is None and spec.name not in values:
+            raise VinesprayError(f"{path.name} needs {spec.name}:=... ({spec.doc})")
     return path, values
 
 
@@ -174,7 +174,7 @@ def _run_roslaunch(path: Path, argv: list[str]) -> int:
     controllers = controller_nodes(path)
     ended: list[int] = []
 
-    class _Listener(roslaunch.pmon.ProcessListener):  # type: ignore[misc]
+    class _Listener(roslaunch.pmon.ProcessListener):
         def process_died(self, process_name: str, exit_code: int | None) -> None:
             if process_name.rsplit("-", 1)[0] in controllers:
                 ended.append(0 if exit_code is None else int(exit_code))
