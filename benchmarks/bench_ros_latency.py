@@ -56,6 +56,7 @@ def over_ros(work: Path, *, lockstep: bool, seconds: float) -> dict[str, np.ndar
         robot += ["_lockstep:=true"] if lockstep else ["_publish_clock:=false"]
         ros.node("robot", "sim", *robot)
         ctl = [f"_row:={ROW}", f"_log_dir:={log_dir}", f"_exit_when_done:={lockstep}"]
+        ctl += ["_lockstep:=true"] if lockstep else []
         controller = ros.node("controller", "controller", *ctl)
         deadline = time.monotonic() + 300.0
         while "status running" not in ros.output("controller") and time.monotonic() < deadline:
