@@ -167,6 +167,7 @@ def _run_roslaunch(path: Path, argv: list[str]) -> int:
     none of the nodes is ``required`` (whose exit roslaunch reports as a "REQUIRED process has
     died!" failure banner even when it finished cleanly)."""
     import roslaunch
+    import roslaunch.core
     import roslaunch.parent
     import roslaunch.pmon
     import roslaunch.rlutil
@@ -179,12 +180,15 @@ def _run_roslaunch(path: Path, argv: list[str]) -> int:
             if process_name.rsplit("-", 1)[0] in controllers:
                 ended.append(0 if exit_code is None else int(exit_code))
 
-    uuid = roslaunch.rlutil.get_or_generate_uuid(None, False)
-    roslaunch.configure_logging(uuid)
-    parent = roslaunch.parent.ROSLaunchParent(
-        uuid, [(str(path), argv)], process_listeners=[_Listener()]
-    )
-    parent.start()
+    try:
+        uuid = roslaunch.rlutil.get_or_generate_uuid(None, False)
+        roslaunch.configure_logging(uuid)
+        parent = roslaunch.parent.ROSLaunchParent(
+            uuid, [(str(path), argv)], process_listeners=[_Listener()]
+        )
+        parent.start()
+    except roslaunch.core.RLException as exc:  # a broken launch file, a master it cannot reach
+        raise VinesprayError(f"roslaunch {path.name}: {exc}") from None
     try:
         while not ended and not parent.runner.pm.is_shutdown:
             parent.spin_once()
