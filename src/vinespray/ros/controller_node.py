@@ -12,6 +12,11 @@ request a safe stop and clear it. RViz gets the reference and the MPC plan
 (``vinespray/foliage``: visualization_msgs/MarkerArray). All names are relative, so they can be
 remapped. Private parameters: :class:`vinespray.ros.settings.ControllerNodeSettings`.
 
+With ``~lockstep`` (a lockstep simulator) each step first waits, up to ``~lockstep_timeout`` of
+wall time, for the joint state and odometry stamped at the step's time: the clock and the state
+arrive on different topics in no fixed order, and a step on the previous state would make the
+run differ from the in-process one (docs/ros.md, "Lockstep accuracy").
+
 If ROS time stops (a simulator publishing ``/clock`` died), a wall-clock watchdog keeps stepping
 the controller after ``~clock_timeout``, one control period of extrapolated time per period of
 wall time, so the stale feedback stops the robot (with its usual deceleration ramp) as it would
