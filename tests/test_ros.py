@@ -134,6 +134,23 @@ def test_late_and_reordered_messages_are_never_fresh() -> None:
     assert fa.problem.startswith("joint_states: joint state has no joint_2")
 
 
+def test_lockstep_waits_for_both_parts_of_the_steps_state() -> None:
+    import threading
+
+    fa = FeedbackAssembler(JOINTS)
+    fa.on_joint_state(_joint_state(0.50, [0.0] * 7), arrival=0.0)
+    fa.on_odometry(_odometry(0.49, 1.0), arrival=0.0)
+    assert not fa.wait_for(0.50, timeout=0.05)  # odometry of that step not there yet
+    late = threading.Timer(0.1, lambda: fa.on_odometry(_odometry(0.50, 1.0), arrival=0.0))
+    late.start()
+    try:
+        assert fa.wait_for(0.50, timeout=10.0)  # woken by the odometry's arrival
+    finally:
+        late.join()
+    fb = fa.latest()
+    assert fb is not None and fb.t == 0.50
+
+
 def test_the_controller_rejects_what_the_assembler_passes_on() -> None:
     """A NaN position passes the assembler; the controller's monitor stops on it."""
     cfg = RunConfig()
