@@ -236,7 +236,7 @@ def write_run_report(
         if bags:
             from vinespray.report.bag import write_bags
 
-            write_bags(run, tmp)
+            write_bags(run, tmp, progress=lambda f: say(0.9 + 0.1 * f))
         say(1.0)
     log.info("wrote %s", out_dir)
     return metrics

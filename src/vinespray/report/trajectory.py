@@ -2,7 +2,7 @@
 
 Vector columns are split: ``q_1 .. q_7``, ``p_spray_x/y/z``, ``p_star_x/z``. ``status`` is the
 index of :class:`vinespray.controller.Status` (0 running, 1 degraded, 2 stopping, 3 stopped,
-4 finished). Units are in ``docs/trajectory.md`` and in :data:`vinespray.sim.loop.LAYOUT`.
+4 finished). Units are in ``docs/trajectory.md`` and in :data:`vinespray.runlog.COLUMNS`.
 """
 
 from __future__ import annotations

@@ -12,6 +12,11 @@ request a safe stop and clear it. RViz gets the reference and the MPC plan
 (``vinespray/foliage``: visualization_msgs/MarkerArray). All names are relative, so they can be
 remapped. Private parameters: :class:`vinespray.ros.settings.ControllerNodeSettings`.
 
+With ``~lockstep`` (a lockstep simulator) each step first waits, up to ``~lockstep_timeout`` of
+wall time, for the joint state and odometry stamped at the step's time: the clock and the state
+arrive on different topics in no fixed order, and a step on the previous state would make the
+run differ from the in-process one (docs/ros.md, "Lockstep accuracy").
+
 If ROS time stops (a simulator publishing ``/clock`` died), a wall-clock watchdog keeps stepping
 the controller after ``~clock_timeout``, one control period of extrapolated time per period of
 wall time, so the stale feedback stops the robot (with its usual deceleration ramp) as it would
@@ -24,8 +29,10 @@ import logging
 import math
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 import rospy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
@@ -137,6 +144,12 @@ class ControllerNode:
     def on_timer(self, event: Any) -> None:
         """One control step on ROS time (the rospy timer)."""
         now = event.current_real.to_sec()
+        if self.settings.lockstep and not self.feedback.wait_for(
+            now, timeout=self.settings.lockstep_timeout
+        ):
+            rospy.logwarn_throttle(
+                5.0, f"lockstep: no state stamped {now:.3f} s within ~lockstep_timeout"
+            )
         with self._lock:
             last = self._last_now
             if last is not None and abs(now - last) <= 1e-9:
@@ -265,8 +278,9 @@ class ControllerNode:
         plan = self.ctl.plan_states  # (N+1, 6) planned MPC states, or None
         if plan is None:
             return
-        x = plan[:, 0] + plan[:, 1] - self.settings.odom_offset
-        z = plan[:, 2]
+        x_row, z = plan[:, 0] + plan[:, 1], plan[:, 2]
+        self.runlog.record_plan(now, np.column_stack([x_row, z]))
+        x = x_row - self.settings.odom_offset
         self.pub_plan.publish(
             path_msg(self._stamp(now), self.settings.frame_id, x, z, y=self.canopy_y)
         )
@@ -278,8 +292,15 @@ class ControllerNode:
                 self._written = True
                 return
             self._written = True
+            s = self.settings
             try:
-                run = self.runlog.write(self.settings.log_dir, bags=self.settings.bag)
+                run = self.runlog.write(
+                    s.log_dir,
+                    bags=s.bag,
+                    status_rate=s.status_rate,
+                    viz_rate=s.viz_rate,
+                    progress=_progress_log("writing run.bag and run.mcap"),
+                )
             except (VinesprayError, OSError) as exc:
                 rospy.logerr(f"could not write the run log to {self.settings.log_dir}: {exc}")
                 return
@@ -289,6 +310,20 @@ class ControllerNode:
             f"{timing['latency_ms']['median']:.2f} ms median, "
             f"{timing['latency_ms']['p99']:.2f} ms p99"
         )
+
+
+def _progress_log(what: str, *, period: float = 2.0) -> Callable[[float], None]:
+    """A ``progress(fraction)`` that logs ``what: NN %`` every ``period`` [s] of wall time (and
+    at the end)."""
+    state = {"next": time.monotonic() + period}
+
+    def say(fraction: float) -> None:
+        now = time.monotonic()
+        if now >= state["next"] or fraction >= 1.0:
+            state["next"] = now + period
+            rospy.loginfo(f"{what}: {100 * fraction:3.0f} %")
+
+    return say
 
 
 def read_settings() -> ControllerNodeSettings:
