@@ -117,7 +117,7 @@ def worker(inputs_file: str, out_file: str, repeat: int) -> int:
     gc.disable()
     try:
         for name, rows in sets.items():
-            times, qdots, tracked = [], [], []
+            times, qdots, tracked, qp_times = [], [], [], []
             for row in rows:
                 q, v, d = split(row)
                 res = tsc.solve(q, v, d)
@@ -126,10 +126,12 @@ def worker(inputs_file: str, out_file: str, repeat: int) -> int:
                 status = tsc.info.status if isinstance(res, np.ndarray) else res.status
                 qdots.append(qdot)
                 tracked.append(status == "tracked")
+                qp_times.append(getattr(res, "solve_time_s", np.nan))  # the QP alone
                 times.append(timed(functools.partial(tsc.solve, q, v, d), repeat))
             out[f"{name}_time"] = np.array(times)
             out[f"{name}_qdot"] = np.array(qdots)
             out[f"{name}_tracked"] = np.array(tracked)
+            out[f"{name}_qp"] = np.array(qp_times)
     finally:
         gc.enable()
     np.savez(out_file, **out)
@@ -266,6 +268,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             ratios[name] = stats(new[f"{name}_time"])[0] / prev[0]
             line += "".join(f"{x:10.4f}" for x in prev) + f"{ratios[name]:7.2f}x"
         print(line)
+        if np.isfinite(new[f"{name}_qp"]).all():
+            qp = "".join(f"{x:9.4f}" for x in stats(new[f"{name}_qp"]))
+            print(f"  {'  of which the QP (solve_time_s, one call)':46s}{qp}")
     n_ind = len(t_own)
     med_own = stats(t_own)[0]
     for label, times in (

@@ -316,3 +316,16 @@ def test_a_period_that_is_not_positive_is_refused(tsc, dt):
         tsc.track(q, 0.05, 0.0, dt=dt)
     with pytest.raises(ValueError, match="dt = "):
         tsc.bounds(q, dt)
+
+
+def test_result_has_the_shape_of_the_mpc_solution(arm, tsc):
+    """Status as an enum, iterations and solve time, as the MPC's ``Solution``."""
+    rng = np.random.default_rng(11)
+    statuses = set()
+    for _ in range(40):
+        q, v, d = random_problem(rng, arm)
+        res = tsc.solve(q, v, d)
+        assert isinstance(res.status, TaskStatus)
+        assert res.iterations >= 1 and 0.0 < res.solve_time_s < 1.0
+        statuses.add(res.status)
+    assert statuses == {TRACKED, SATURATED}

@@ -16,14 +16,16 @@ task's null space. With ``J`` (4, 7), task ``v`` (4,), posture velocity ``d`` (7
 
    status :attr:`TaskStatus.SATURATED`.
 
-:class:`DaqpSolver` ("daqp", the default) solves both with DAQP, a dual active-set solver in C.
-Each call is a fresh ``daqp.solve``: ``J`` changes every control step, so a ``daqp.Model`` would
-refactor anyway (measured: no faster). DAQP's hierarchical QPs were not used: a two-level
-hierarchy (bounds, then ``J x = v`` softened, then the posture) gives "the task as well as
-possible, then the posture", which is not eq. 18 (that trades task error against posture with
-``w_p``) and holds the levels only to DAQP's soft-constraint tolerance. :class:`ClarabelSolver`
-("clarabel") solves the same two problems with the Clarabel interior-point solver, as a
-reference.
+:class:`DaqpSolver` ("daqp", the default) solves both with DAQP, a dual active-set solver in C,
+through one ``daqp.Model`` per problem: set up once, then updated with each step's ``J``, ``d``,
+``v`` and bounds (measured a little faster than a fresh ``daqp.solve`` per call). DAQP's
+hierarchical QPs were not used: a hierarchy (bounds, then ``J x = v`` as a soft level, the
+posture as the cost) gives "the task as well as possible, then the posture", which is not eq. 18
+(that trades task error against posture with ``w_p``), and it holds the task level only to
+DAQP's soft-constraint tolerance. Measured on 300 random hard inputs: 8e-5 rad/s from P1 where
+the task is trackable (task residual 3e-6), up to 2.1 rad/s from P2 where it is not.
+:class:`ClarabelSolver` ("clarabel") solves the same two problems with the Clarabel
+interior-point solver, as a reference.
 """
 
 from __future__ import annotations
