@@ -126,12 +126,19 @@ def worker(inputs_file: str, out_file: str, repeat: int) -> int:
                 status = tsc.info.status if isinstance(res, np.ndarray) else res.status
                 qdots.append(qdot)
                 tracked.append(status == "tracked")
-                qp_times.append(getattr(res, "solve_time_s", np.nan))  # the QP alone
-                times.append(timed(functools.partial(tsc.solve, q, v, d), repeat))
+                best, best_qp = np.inf, np.nan
+                for _ in range(repeat):
+                    t0 = time.perf_counter_ns()
+                    res = tsc.solve(q, v, d)
+                    elapsed = (time.perf_counter_ns() - t0) * 1e-9
+                    if elapsed < best:  # the QP's own time in the same call
+                        best, best_qp = elapsed, getattr(res, "solve_time_s", np.nan)
+                times.append(best)
+                qp_times.append(best_qp)
             out[f"{name}_time"] = np.array(times)
             out[f"{name}_qdot"] = np.array(qdots)
             out[f"{name}_tracked"] = np.array(tracked)
-            out[f"{name}_qp"] = np.array(qp_times)
+            out[f"{name}_qp_time"] = np.array(qp_times)
     finally:
         gc.enable()
     np.savez(out_file, **out)
@@ -268,8 +275,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             ratios[name] = stats(new[f"{name}_time"])[0] / prev[0]
             line += "".join(f"{x:10.4f}" for x in prev) + f"{ratios[name]:7.2f}x"
         print(line)
-        if np.isfinite(new[f"{name}_qp"]).all():
-            qp = "".join(f"{x:9.4f}" for x in stats(new[f"{name}_qp"]))
+        if np.isfinite(new[f"{name}_qp_time"]).all():
+            qp = "".join(f"{x:9.4f}" for x in stats(new[f"{name}_qp_time"]))
             print(f"  {'  of which the QP (solve_time_s, one call)':46s}{qp}")
     n_ind = len(t_own)
     med_own = stats(t_own)[0]
