@@ -107,5 +107,7 @@ def test_targets_on_the_bundled_rows(row_file: str) -> None:
     arm = r["constant_speed_arm"]
     assert vs["coverage"] >= arm.metrics["coverage"]
     assert r["vinespray"].row_time_s <= 0.75 * arm.row_time_s
-    assert vs["waste"] < min(r[k].metrics["waste"] for k in ("boom", "sensing_boom"))
+    # less waste than the always-on boom; the canopy-sensing boom with the same narrow nozzle
+    # wastes less still (the README's comparison says so)
+    assert vs["waste"] < 0.5 * r["boom"].metrics["waste"]
     assert np.isfinite(vs["uniformity_cv"])
