@@ -194,7 +194,6 @@ class _Axis:
         # Small horizons: rows from matrices (one mat-vec each); long ones: by integration.
         self.dense = 3 * n_u * s_theta.shape[1] <= _DENSE_GAIN_MAX_ENTRIES
         self.gain_u = gain_u
-        self.s_theta = s_theta
         if self.dense:
             self.gain = np.vstack((gain_u, s_u @ gain_u + s_theta))  # rows, unconstrained
             self.s_u = s_u
@@ -237,10 +236,11 @@ class _Axis:
         self.gather = _axis_gather(channels, n_steps)  # its rows in the flat solution
         self.gather_z = self.gather - 6  # ... in its part after x(0)
 
-    def _rows(self, a: FloatArray, theta: FloatArray, c_all: FloatArray) -> FloatArray:
-        """The rows (3 nc N,) for accelerations ``a`` (nc N,); ``c_all = S_theta theta``
-        (used on short horizons)."""
+    def _rows(self, a: FloatArray, theta: FloatArray, c_all: FloatArray | None) -> FloatArray:
+        """The rows (3 nc N,) for accelerations ``a`` (nc N,); ``c_all = S_theta theta``, which
+        short horizons use (long ones integrate)."""
         if self.dense:
+            assert c_all is not None
             return np.concatenate((a, self.s_u @ a + c_all))
         nc = len(self.channels)
         p, v = rollout_channels(theta[:nc], theta[nc : 2 * nc], a.reshape(nc, -1), self.dt)
@@ -252,7 +252,7 @@ class _Axis:
         theta = theta_all[self.theta_cols]
         if self.dense:
             return self.gain @ theta
-        return self._rows(self.gain_u @ theta, theta, self.s_theta @ theta)
+        return self._rows(self.gain_u @ theta, theta, None)
 
     def violation(self, rows: FloatArray) -> float:
         """How far the rows are outside their bounds (<= 0 inside)."""
@@ -286,7 +286,7 @@ class _Axis:
             exitflag, more, a, lam = self._solve_slack(f, c)
             self.cold = True
             return exitflag, iterations + more, self._rows(a, theta, c_all), lam, True
-        self.cold = exitflag < 0
+        self.cold = exitflag < 0 or not lam.any()  # failed, or nothing active: start afresh
         if not self.cold:
             self.guess = self._shifted(lam)
         return exitflag, iterations, self._rows(a, theta, c_all), lam, False
@@ -421,9 +421,15 @@ class TaskSpaceMPC:
         slack_max = 0.0
         lams: list[tuple[_Axis, FloatArray]] = []
         axes = self._axes
-        if self._gain is not None:  # the whole unconstrained solution, one mat-vec
+        if not warm_start:
+            for ax in axes:
+                ax.cold = True
+        # An axis whose last solve had active bounds goes to DAQP at once; the others check
+        # their unconstrained optimum first (short horizons: all in one mat-vec).
+        gain = self._gain if all(ax.cold for ax in axes) else None
+        if gain is not None:
             z = out[6:]
-            np.dot(self._gain, theta, out=z)
+            np.dot(gain, theta, out=z)
             viol = np.maximum(self._lo - z, z - self._hi)
             if _max(viol) <= self.tol:
                 violated: list[bool] = [False] * len(axes)
@@ -432,15 +438,13 @@ class TaskSpaceMPC:
         else:
             violated = []
             for ax in axes:
-                rows = ax.unconstrained(theta)
-                out[ax.gather] = rows
-                violated.append(ax.violation(rows) > self.tol)
+                if ax.cold:
+                    rows = ax.unconstrained(theta)
+                    out[ax.gather] = rows
+                violated.append(not ax.cold or ax.violation(rows) > self.tol)
         for ax, bad in zip(axes, violated, strict=True):
             if not bad:
-                ax.cold = True  # the empty active set was optimal: the next guess
-                continue
-            if not warm_start:
-                ax.cold = True
+                continue  # the unconstrained optimum: nothing active, the next guess
             exitflag, iters, rows, lam, softened = ax.solve(theta)
             out[ax.gather] = rows
             lams.append((ax, lam))
@@ -449,8 +453,7 @@ class TaskSpaceMPC:
                 slack_max = max(slack_max, viol_ax)
             if _EXIT.get(exitflag) is not SolveStatus.OPTIMAL:
                 status = _EXIT.get(exitflag, SolveStatus.NUMERICAL)
-                ax.cold = True  # do not warm start from a failed solve
-        if lams or self._gain is None:
+        if lams or gain is None:
             x = out[xs].reshape(n + 1, 6)
             y = out[ys].reshape(n, 2)
             np.add(x[1:, 0], x[1:, 1], out=y[:, 0])
