@@ -22,13 +22,15 @@ Soft state bounds, exactly: the hard-bounded QP's solution is the L1-penalised o
 state-bound multipliers are at most ``state_penalty``. When they are not, or the hard bounds
 cannot hold (e.g. a measured state outside them), the axis is solved again with explicit slack
 variables at a linear cost (a second model, built on first need). DAQP's own soft constraints
-are not used: their penalty is quadratic, and with a tiny quadratic weight they returned wrong
-"optimal" solutions here (daqp 0.11, penalties of 1e3), as did its implicit warm start after a
-softened solve, so the warm start is given explicitly.
+are not used: their penalty is quadratic, and with a linear weight and a tiny quadratic one they
+returned wrong "optimal" solutions here (daqp 0.11, state_penalty 1e3), as did its implicit warm
+start (the active set a model keeps) after such a solve; the warm start is given explicitly.
 
-Unconstrained fast path: each axis first computes its unconstrained optimum (one mat-vec of a
-gain); if that violates no bound it is the answer and DAQP is not called (most solves in the
-closed loop, and about 2x cheaper than a DAQP call through its Python interface).
+Unconstrained fast path: an axis whose previous solve had no active bound first computes its
+unconstrained optimum (one mat-vec of a gain; on short horizons one mat-vec for both axes); if
+that violates no bound it is the answer and DAQP is not called: 45-64 % of the solves on the
+closed-loop sequences of ``benchmarks/bench_mpc.py``, each a few times cheaper than a solve
+through DAQP's Python interface (that script measures the whole against the previous solver).
 """
 
 from __future__ import annotations
@@ -298,9 +300,9 @@ class _Axis:
             minimise 1/2 U' H U + f' U + rho sum(s)
             s.t. U in [u_min, u_max], S U - s <= x_max - c, S U + s >= x_min - c
 
-        (its Hessian is singular in ``s``, which DAQP regularises by proximal-point
-        iterations; exact at convergence). Returns the exit
-        flag, iterations, ``U`` and the multipliers laid out as the hard model's."""
+        (its Hessian is singular in ``s``, which DAQP regularises by proximal-point iterations,
+        exact at convergence). Returns the exit flag, iterations, ``U`` and the multipliers laid
+        out as the hard model's (a row's two sides summed)."""
         n_u, m = self.n_u, self.rows.size
         inf = np.full(m, _DAQP_INF)
         upper = np.concatenate((self.upper[:n_u], inf, self.x_hi - c, inf))
