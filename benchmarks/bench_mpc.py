@@ -20,9 +20,10 @@ The previous code, e.g. the commit before the MPC moved to DAQP::
     git worktree add /tmp/mpc-old 21dfb83
     python benchmarks/bench_mpc.py --baseline-src /tmp/mpc-old/src
 
-Usage: ``python benchmarks/bench_mpc.py [--quick] [--baseline-src DIR] [--blas-threads K]
-[--run-only | --no-run]``. BLAS threads default to 1 (small matrix-vector products, which BLAS
-threads only slow down on a 2-core machine); ``--blas-threads 0`` leaves BLAS alone.
+Usage: ``python benchmarks/bench_mpc.py [--quick] [--baseline-src DIR] [--rounds R]
+[--blas-threads K] [--run-only | --no-run]``. BLAS threads default to 1 (small matrix-vector
+products, which BLAS threads only slow down on a 2-core machine); ``--blas-threads 0`` leaves
+BLAS alone.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ def _parse(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short sequences, fewer repeats")
     ap.add_argument("--blas-threads", type=int, default=1, help="0: leave BLAS threads alone")
+    ap.add_argument("--rounds", type=int, default=5, help="alternating replays per code (quick: 1)")
     ap.add_argument(
         "--baseline-src",
         type=Path,
@@ -272,7 +274,7 @@ def main() -> int:
             print(f"--baseline-src {src}: no vinespray/mpc package there", file=sys.stderr)
             return 2
         codes["old"] = src
-    rounds, repeats = (1, 1) if quick else (3, 1)
+    rounds, repeats = (1, 1) if quick else (ARGS.rounds, 1)
     print(machine_info())
     print(
         f"codes: {', '.join(f'{k} = {v}' for k, v in codes.items())}; {rounds} round(s) of "

@@ -62,7 +62,6 @@ _ACTIVE, _LOWER = 1, 2  # DAQP constraint sense bits: in the active set, on its 
 _DAQP_INF = 1e30  # what DAQP takes for an infinite bound
 _DENSE_GAIN_MAX_ENTRIES = 150_000  # above this, an axis' states by integration (long horizons)
 _max = np.maximum.reduce  # an array's largest value (ndarray.max without its Python wrapper)
-_min = np.minimum.reduce
 
 
 class SolveStatus(enum.StrEnum):
@@ -89,8 +88,9 @@ class Solution:
 
     Arrays (read-only): ``u`` (N, 3) inputs [m/s^2] at steps ``0..N-1``; ``x`` (N+1, 6) states at
     steps ``0..N`` (``x[0]`` is ``x0``); ``y`` (N, 2) outputs ``[p_Sx, p_Sz]`` [m] at steps
-    ``1..N``. ``status`` how the solve ended; ``iterations`` DAQP's active-set changes (summed
-    over the axes); ``solve_time_s`` the wall time of :meth:`TaskSpaceMPC.solve`; ``slack_max``
+    ``1..N`` (NaN for an axis whose solve failed). ``status`` how the solve ended;
+    ``iterations`` DAQP's active-set changes (summed over the axes); ``solve_time_s`` the wall
+    time of :meth:`TaskSpaceMPC.solve`; ``slack_max``
     [m or m/s] the largest state-bound violation (0 when every state bound holds to the
     tolerance). ``dual_u`` (N, 3) and ``dual_x`` (N, 6) (aligned with ``x[1:]``) are the
     multipliers of the bounds: the derivative of the optimal criterion (penalty included) with
@@ -191,14 +191,15 @@ class _Axis:
             if c == 1:  # the arm offset
                 hess += cfg.w_arm_offset**2 * (s_u[blk].T @ s_u[blk])
                 lin += cfg.w_arm_offset**2 * (s_u[blk].T @ s_theta[blk])
-        self.fc_theta = np.vstack((2.0 * lin, s_theta))  # [F; S_theta] (3 n_u, n_theta)
+        # [F; 0; S_theta] (4 n_u, n_theta): theta's part of the linear term and of the rows
+        self.fc_theta = np.vstack((2.0 * lin, np.zeros((n_u, s_theta.shape[1])), s_theta))
         gain_u = -scipy.linalg.cho_solve(scipy.linalg.cho_factor(hess), lin)  # U unconstrained
         # Small horizons: rows from matrices (one mat-vec each); long ones: by integration.
         self.dense = 3 * n_u * s_theta.shape[1] <= _DENSE_GAIN_MAX_ENTRIES
         self.gain_u = gain_u
         if self.dense:
             self.gain = np.vstack((gain_u, s_u @ gain_u + s_theta))  # rows, unconstrained
-            self.s_u = s_u
+            self.rows_u = np.vstack((np.eye(n_u), s_u))  # rows = rows_u U + [0; S_theta theta]
         self.dt = dt
         lo = np.array([*cfg.u_min, *cfg.x_min])
         hi = np.array([*cfg.u_max, *cfg.x_max])
@@ -212,9 +213,14 @@ class _Axis:
         contiguous = r.size > 0 and r[-1] - r[0] + 1 == r.size
         self.row_sel = slice(int(r[0]), int(r[-1]) + 1) if contiguous else r
         self.s_rows = s_u[self.rows]  # DAQP's constraint matrix
-        self.upper = np.minimum(self.hi[np.r_[:n_u, n_u + self.rows]], _DAQP_INF)
-        self.lower = np.maximum(self.lo[np.r_[:n_u, n_u + self.rows]], -_DAQP_INF)
-        self.x_hi, self.x_lo = self.upper[n_u:].copy(), self.lower[n_u:].copy()
+        # DAQP's bounds [upper; lower] (2, n_u + m), their state rows updated in place
+        bounds = np.empty((2, n_u + self.rows.size))
+        bounds[0] = np.minimum(self.hi[np.r_[:n_u, n_u + self.rows]], _DAQP_INF)
+        bounds[1] = np.maximum(self.lo[np.r_[:n_u, n_u + self.rows]], -_DAQP_INF)
+        self.upper, self.lower = bounds[0], bounds[1]
+        self.x_bounds_now = bounds[:, n_u:]
+        self.x_bounds = self.x_bounds_now.copy()  # [x_max; x_min] of the bounded rows
+        self.x_hi, self.x_lo = self.x_bounds
         self.sense = np.zeros(self.upper.size, dtype=np.int32)
         self.h = 2.0 * hess
         self.penalty = cfg.state_penalty
@@ -239,11 +245,11 @@ class _Axis:
         self.gather_z = self.gather - 6  # ... in its part after x(0)
 
     def _rows(self, a: FloatArray, theta: FloatArray, c_all: FloatArray | None) -> FloatArray:
-        """The rows (3 nc N,) for accelerations ``a`` (nc N,); ``c_all = S_theta theta``, which
-        short horizons use (long ones integrate)."""
+        """The rows (3 nc N,) for accelerations ``a`` (nc N,); ``c_all = [0; S_theta theta]``
+        (3 nc N,), which short horizons use (long ones integrate)."""
         if self.dense:
             assert c_all is not None
-            return np.concatenate((a, self.s_u @ a + c_all))
+            return self.rows_u @ a + c_all
         nc = len(self.channels)
         p, v = rollout_channels(theta[:nc], theta[nc : 2 * nc], a.reshape(nc, -1), self.dt)
         return np.concatenate((a, p.reshape(-1), v.reshape(-1)))
@@ -265,11 +271,9 @@ class _Axis:
         and whether state bounds were softened, for ``theta_all = [x0, y_ref.ravel()]``."""
         theta = theta_all[self.theta_cols]
         n_u = self.n_u
-        fc = self.fc_theta @ theta  # [F theta, S_theta theta]
+        fc = self.fc_theta @ theta  # [F theta, 0, S_theta theta]
         f, c_all = fc[:n_u], fc[n_u:]
-        c = c_all[self.row_sel]
-        np.subtract(self.x_hi, c, out=self.upper[n_u:])
-        np.subtract(self.x_lo, c, out=self.lower[n_u:])
+        np.subtract(self.x_bounds, c_all[n_u:][self.row_sel], out=self.x_bounds_now)
         warm = not self.cold
         self.model.update(
             f=f, bupper=self.upper, blower=self.lower, sense=self.guess if warm else self.sense
@@ -282,16 +286,24 @@ class _Axis:
             iterations += int(info["iterations"])
         lam = info["lam"]
         lam_x = lam[n_u:]
-        price = max(_max(lam_x), -_min(lam_x)) if lam_x.size else 0.0  # of a state bound
+        price = _max(np.abs(lam_x)) if lam_x.size else 0.0  # of a state bound
         if self.penalty < math.inf and (exitflag < 0 or price > self.penalty):
             # the hard bounds cannot hold, or at a price above the penalty: soften them
-            exitflag, more, a, lam = self._solve_slack(f, c)
+            exitflag, more, a, lam = self._solve_slack(f, c_all[n_u:][self.row_sel])
             self.cold = True
-            return exitflag, iterations + more, self._rows(a, theta, c_all), lam, True
+            return exitflag, iterations + more, self._result(a, theta, c_all, exitflag), lam, True
         self.cold = exitflag < 0 or not lam.any()  # failed, or nothing active: start afresh
         if not self.cold:
             self.guess = self._shifted(lam)
-        return exitflag, iterations, self._rows(a, theta, c_all), lam, False
+        return exitflag, iterations, self._result(a, theta, c_all, exitflag), lam, False
+
+    def _result(
+        self, a: FloatArray, theta: FloatArray, c_all: FloatArray, exitflag: int
+    ) -> FloatArray:
+        """The rows of DAQP's solution ``a``; NaN where the solve failed."""
+        if exitflag < 0:
+            return np.full(3 * self.n_u, math.nan)
+        return self._rows(a, theta, c_all)
 
     def _solve_slack(self, f: FloatArray, c: FloatArray) -> tuple[int, int, FloatArray, FloatArray]:
         """The L1-softened QP with explicit slacks ``s`` (m,) >= 0, one per bounded state row,
