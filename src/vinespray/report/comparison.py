@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,14 @@ from vinespray.experiments.compare import (
     least_waste_at,
 )
 from vinespray.io_util import atomic_directory
+from vinespray.report.figures import (
+    DPI,
+    dose_colorbar,
+    dose_window,
+    draw_dose,
+    fit_height,
+    pyplot,
+)
 
 log = logging.getLogger(__name__)
 
@@ -78,46 +87,64 @@ def comparison_markdown(comp: Comparison) -> str:
     return "\n".join(lines)
 
 
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_dose_maps(comp: Comparison, path: Path, *, keys: Sequence[str] = MAIN) -> Path:
-    """The dose maps of ``keys`` (relative to the nominal dose), one above the other."""
-    plt = _plt()
-    deps = [comp.results[k] for k in keys]
-    fig, axes = plt.subplots(len(deps), 1, figsize=(12, 2.2 * len(deps) + 0.6), squeeze=False)
-    xs = np.linspace(comp.row.start - 0.5, comp.row.end + 0.5, 2000)
-    lower, upper = comp.row.band(xs)
+def plot_dose_maps(comp: Comparison, path: Path, *, keys: Sequence[str] | None = None) -> Path:
+    """The dose maps [mL/m^2] of ``keys`` (default: every method of the comparison), one panel
+    each with the method's row time and spray metrics as its title, on one colour scale with
+    the nominal dose marked. Short rows get two columns of panels, long ones one; a long row is
+    stretched in height (the z label says by how much) so its foliage stays visible."""
+    plt = pyplot()
+    results = [comp.results[k] for k in (comp.results if keys is None else keys)]
+    nominal = comp.nominal_dose_l_per_m2
+    windows = [dose_window(r.deposit, nominal=nominal) for r in results]
+    x0, x1 = min(w[0] for w in windows), max(w[1] for w in windows)
+    z0, z1 = min(w[2] for w in windows), max(w[3] for w in windows)
+    ncols = 2 if x1 - x0 <= 6.0 and len(results) > 1 else 1
+    nrows = math.ceil(len(results) / ncols)
+    panel_w = 5.6 if ncols == 2 else 12.0  # [in]
+    natural_h = (panel_w - 0.6) * (z1 - z0) / (x1 - x0)  # [in] at equal scales
+    panel_h = max(natural_h, 1.4)
+    stretch = panel_h / natural_h
+    fig = plt.figure(
+        figsize=(ncols * panel_w + 1.8, nrows * (panel_h + 0.75) + 0.5), layout="constrained"
+    )
+    grid = fig.add_gridspec(nrows, ncols + 1, width_ratios=[1] * ncols + [0.022 * ncols])
+    axes = np.empty((nrows, ncols), dtype=object)
+    for i, j in np.ndindex(nrows, ncols):
+        first = axes[0, 0] if i or j else None
+        ax = fig.add_subplot(grid[i, j], sharex=first, sharey=first)
+        ax.label_outer()
+        axes[i, j] = ax
     image = None
-    for ax, res in zip(axes[:, 0], deps, strict=True):
-        dep = res.deposit
-        image = ax.imshow(
-            dep.dose / comp.nominal_dose_l_per_m2,
-            origin="lower",
-            extent=dep.grid.extent,
-            vmin=0.0,
-            vmax=2.5,
-            cmap="viridis",
-            aspect="equal",
-        )
-        ax.plot(xs, lower, "r-", lw=0.8)
-        ax.plot(xs, upper, "r-", lw=0.8)
+    for ax, res in zip(axes.flat, results, strict=False):
+        image = draw_dose(ax, res.deposit, comp.row, nominal=nominal)
+        ax.set_aspect(stretch)
         m = res.metrics
         ax.set_title(
-            f"{res.label}: {res.row_time_s:.0f} s, {m['liquid_l']:.2f} L, coverage "
-            f"{_pct(m['coverage'])}, waste {_pct(m['waste'])}, overdose {_pct(m['overdose'])}",
+            f"{res.label}: {res.row_time_s:.0f} s, {m['liquid_l']:.2f} L\n"
+            f"coverage {_pct(m['coverage'])}, waste {_pct(m['waste'])}, "
+            f"overdose {_pct(m['overdose'])}",
             fontsize=9,
         )
-        ax.set_ylabel("z [m]")
-    axes[-1, 0].set_xlabel("x along the row [m]")
-    fig.colorbar(image, ax=axes[:, 0], label="dose / nominal dose", shrink=0.8)
-    fig.savefig(path, dpi=110)
+    for ax in axes.flat[len(results) :]:
+        ax.set_visible(False)
+    axes[0, 0].set_xlim(x0, x1)
+    axes[0, 0].set_ylim(z0, z1)
+    z_label = "z [m]" if stretch < 1.01 else f"z [m] (stretched {stretch:.1f}x)"
+    for ax in axes[:, 0]:
+        ax.set_ylabel(z_label)
+    for i, ax in enumerate(axes.flat):
+        # the lowest visible panel of each column carries the x axis
+        if i + ncols >= len(results) and i < len(results):
+            ax.set_xlabel("x along the row [m]")
+            ax.tick_params(labelbottom=True)
+    dose_colorbar(fig, image, fig.add_subplot(grid[:, ncols]), nominal=nominal)
+    fig.suptitle(
+        f"Dose on the canopy plane, {comp.row.name or 'row'} ({comp.plant} plant; "
+        "foliage band in white)",
+        fontsize=10,
+    )
+    fit_height(fig, list(axes.flat), rows=nrows)
+    fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.05)
     plt.close(fig)
     return path
 
@@ -163,7 +190,7 @@ def sweep_markdown(points: Sequence[SweepPoint], *, coverage: float = 0.99) -> s
 
 def plot_tradeoff(points: Sequence[SweepPoint], path: Path) -> Path:
     """Waste and row time against coverage for every sweep point, one colour per method."""
-    plt = _plt()
+    plt = pyplot()
     fig, (ax_w, ax_t) = plt.subplots(1, 2, figsize=(12, 4.5))
     markers = dict(zip(MAIN, "osD^", strict=True))
     for key in dict.fromkeys(p.key for p in points):
@@ -182,7 +209,7 @@ def plot_tradeoff(points: Sequence[SweepPoint], path: Path) -> Path:
     ax_w.legend(fontsize=8)
     fig.suptitle("spray width and edge offset sweep (kinematic plant)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
 
