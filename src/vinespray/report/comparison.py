@@ -20,12 +20,12 @@ from vinespray.experiments.compare import (
 )
 from vinespray.io_util import atomic_directory
 from vinespray.report.figures import (
-    DPI,
     dose_colorbar,
     dose_window,
     draw_dose,
     fit_height,
     pyplot,
+    save_figure,
 )
 
 log = logging.getLogger(__name__)
@@ -87,7 +87,7 @@ def comparison_markdown(comp: Comparison) -> str:
     return "\n".join(lines)
 
 
-def plot_dose_maps(comp: Comparison, path: Path, *, keys: Sequence[str] | None = None) -> Path:
+def dose_maps_figure(comp: Comparison, *, keys: Sequence[str] | None = None) -> Any:
     """The dose maps [mL/m^2] of ``keys`` (default: every method of the comparison), one panel
     each with the method's row time and spray metrics as its title, on one colour scale with
     the nominal dose marked. Short rows get two columns of panels, long ones one; a long row is
@@ -144,9 +144,12 @@ def plot_dose_maps(comp: Comparison, path: Path, *, keys: Sequence[str] | None =
         fontsize=10,
     )
     fit_height(fig, list(axes.flat), rows=nrows)
-    fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.05)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def plot_dose_maps(comp: Comparison, path: Path, *, keys: Sequence[str] | None = None) -> Path:
+    """Write :func:`dose_maps_figure` to ``path``."""
+    return save_figure(dose_maps_figure(comp, keys=keys), path)
 
 
 def write_comparison(comp: Comparison, out_dir: str | Path, *, sweep_points: Any = None) -> None:
@@ -188,7 +191,7 @@ def sweep_markdown(points: Sequence[SweepPoint], *, coverage: float = 0.99) -> s
     return "\n".join(lines)
 
 
-def plot_tradeoff(points: Sequence[SweepPoint], path: Path) -> Path:
+def tradeoff_figure(points: Sequence[SweepPoint]) -> Any:
     """Waste and row time against coverage for every sweep point, one colour per method."""
     plt = pyplot()
     fig, (ax_w, ax_t) = plt.subplots(1, 2, figsize=(12, 4.5))
@@ -209,9 +212,12 @@ def plot_tradeoff(points: Sequence[SweepPoint], path: Path) -> Path:
     ax_w.legend(fontsize=8)
     fig.suptitle("spray width and edge offset sweep (kinematic plant)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=DPI)
-    plt.close(fig)
-    return path
+    return fig
+
+
+def plot_tradeoff(points: Sequence[SweepPoint], path: Path) -> Path:
+    """Write :func:`tradeoff_figure` to ``path``."""
+    return save_figure(tradeoff_figure(points), path)
 
 
 def write_sweep(points: Sequence[SweepPoint], out_dir: Path) -> None:

@@ -8,6 +8,7 @@ and the reference) and ``figure5_table1.md`` (the weights and the peaks they pro
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from vinespray.experiments.figure5 import LABELS, Figure5Case, figure5_cases
 from vinespray.io_util import atomic_write
@@ -36,30 +37,31 @@ def table1_markdown(cases: dict[str, Figure5Case]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_figure5(cases: dict[str, Figure5Case], path: Path) -> Path:
+def figure5_figure(cases: dict[str, Figure5Case]) -> Any:
     """Three panels like the paper's Figure 5 (p_Sx, p_Ax, p_Bx against time, and the
-    reference) with Table 1 underneath; written atomically as PNG."""
-    import matplotlib
+    reference drawn thin on top of p_Sx) with the base acceleration below and Table 1
+    underneath."""
+    from vinespray.report.figures import MEAS_ALPHA, REF_COLOR, Z_MEAS, Z_REF, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     cols = [cases[k] for k in LABELS if k in cases]
     fig, axes = plt.subplots(
         2,
         len(cols),
         figsize=(4.2 * len(cols), 5.6),
+        sharex="col",
         sharey="row",
         gridspec_kw={"height_ratios": [3.0, 1.0]},
         squeeze=False,
     )
     for ax, c in zip(axes[0], cols, strict=True):
-        ax.plot(c.t, c.ref_x, color="0.6", ls="--", lw=1.0, label="reference $p_{S,x}$")
-        ax.plot(c.t, c.p_sx, color="tab:green", lw=1.6, label="$p_{S,x}$")
-        ax.plot(c.t, c.p_bx, color="tab:blue", lw=1.4, label="$p_{B,x}$")
-        ax.plot(c.t, c.p_ax, color="tab:red", lw=1.4, label="$p_{A,x}$")
+        ax.plot(c.t, c.p_sx, color="tab:green", lw=3.5, alpha=MEAS_ALPHA, zorder=Z_MEAS,
+                label="$p_{S,x}$")  # fmt: skip
+        ax.plot(c.t, c.p_bx, color="tab:blue", lw=1.4, zorder=Z_MEAS, label="$p_{B,x}$")
+        ax.plot(c.t, c.p_ax, color="tab:red", lw=1.4, zorder=Z_MEAS, label="$p_{A,x}$")
+        ax.plot(c.t, c.ref_x, color=REF_COLOR, ls="--", lw=0.9, zorder=Z_REF,
+                label="reference $p_{S,x}$")  # fmt: skip
         ax.set_title(f"({c.label})")
-        ax.set_xlabel("t [s]")
         ax.grid(alpha=0.3)
     axes[0, 0].set_ylabel("x [m]")
     axes[0, 0].legend(loc="upper left", fontsize=8)
@@ -74,7 +76,7 @@ def plot_figure5(cases: dict[str, Figure5Case], path: Path) -> Path:
         [f"{c.config.w_accel[1]:g}" for c in cols],
         [f"{c.config.w_arm_offset:g}" for c in cols],
     ]
-    fig.subplots_adjust(bottom=0.27, hspace=0.35)
+    fig.subplots_adjust(bottom=0.27, hspace=0.2)
     table_ax = fig.add_axes((0.25, 0.01, 0.5, 0.15))
     table_ax.axis("off")
     table = table_ax.table(
@@ -86,9 +88,17 @@ def plot_figure5(cases: dict[str, Figure5Case], path: Path) -> Path:
     )
     table.scale(1.0, 1.1)
     fig.suptitle("MPC solutions in x for the weight sets of Table 1 (from rest)")
+    return fig
+
+
+def plot_figure5(cases: dict[str, Figure5Case], path: Path) -> Path:
+    """:func:`figure5_figure` written atomically to ``path`` as PNG."""
+    from vinespray.report.figures import DPI, pyplot
+
+    fig = figure5_figure(cases)
     with atomic_write(path, mode="wb") as fh:
-        fig.savefig(fh, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
+        fig.savefig(fh, format="png", dpi=DPI, bbox_inches="tight")
+    pyplot().close(fig)
     return path
 
 

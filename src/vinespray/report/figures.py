@@ -54,7 +54,8 @@ def pyplot() -> Any:
     return plt
 
 
-def _save(fig: Any, path: Path) -> Path:
+def save_figure(fig: Any, path: Path) -> Path:
+    """Write ``fig`` to ``path`` as PNG, cropped to its content, and close it."""
     fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.05)
     pyplot().close(fig)
     return path
@@ -147,7 +148,7 @@ def _legend_below(fig: Any, axes: Sequence[Any], *, ncol: int = 4) -> None:
     )
 
 
-def plot_tracking(run: RunLog, path: Path, *, against: str) -> Path:
+def tracking_figure(run: RunLog, *, against: str) -> Any:
     """Spray path in the row plane against the reference (Fig. 10) or against p_S* (Fig. 11).
 
     The measured path is the wide light line, the reference (solid where the pump is on, dotted
@@ -203,7 +204,12 @@ def plot_tracking(run: RunLog, path: Path, *, against: str) -> Path:
     fig.suptitle(title)
     _legend_below(fig, [axes[0, 0]], ncol=5)
     fit_height(fig, list(axes[:, 0]), rows=len(panels))
-    return _save(fig, path)
+    return fig
+
+
+def plot_tracking(run: RunLog, path: Path, *, against: str) -> Path:
+    """Write :func:`tracking_figure` to ``path``."""
+    return save_figure(tracking_figure(run, against=against), path)
 
 
 def _shade_gaps(ax: Any, t: FloatArray, gap: BoolArray, *, label: str | None = None) -> None:
@@ -220,7 +226,7 @@ def _time_windows(t: FloatArray) -> list[tuple[float, float]]:
     return _panels(float(t[0]), float(t[-1]), width=TIME_PANEL)
 
 
-def plot_x_components(run: RunLog, path: Path) -> Path:
+def x_components_figure(run: RunLog) -> Any:
     """x components of the spray frame, the arm and the base, and the base speed over time, in
     three panels (cf. paper Fig. 12): p_Sx with its reference and p_Bx; the arm's share
     p_Ax = p_Sx - p_Bx (measured) with the MPC's plan; the base speed and its command. A long
@@ -271,10 +277,15 @@ def plot_x_components(run: RunLog, path: Path) -> Path:
             if k == 0:
                 ax.legend(loc="upper left", bbox_to_anchor=(1.005, 1.0), fontsize=8)
     fig.suptitle("x components of the spray frame, arm and base (cf. paper Fig. 12)")
-    return _save(fig, path)
+    return fig
 
 
-def plot_orientation(run: RunLog, path: Path) -> Path:
+def plot_x_components(run: RunLog, path: Path) -> Path:
+    """Write :func:`x_components_figure` to ``path``."""
+    return save_figure(x_components_figure(run), path)
+
+
+def orientation_figure(run: RunLog) -> Any:
     """Roll, pitch and yaw of the spray frame over time (cf. paper Fig. 17); a long run in
     stacked panels of at most :data:`TIME_PANEL` each."""
     plt = pyplot()
@@ -300,14 +311,19 @@ def plot_orientation(run: RunLog, path: Path) -> Path:
     axes[0, 0].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.005, 1.0))
     axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle("Spray frame orientation (cf. paper Fig. 17)")
-    return _save(fig, path)
+    return fig
+
+
+def plot_orientation(run: RunLog, path: Path) -> Path:
+    """Write :func:`orientation_figure` to ``path``."""
+    return save_figure(orientation_figure(run), path)
 
 
 def _positive(values: FloatArray) -> FloatArray:
     return values[np.isfinite(values) & (values > 0)]
 
 
-def plot_solve_times(run: RunLog, path: Path) -> Path:
+def solve_times_figure(run: RunLog) -> Any:
     """MPC and task-space solve times: over time (log scale), and one histogram each (log time
     axis shared, each with its own count axis, so the MPC's fewer solves stay visible), with
     the median and the 99th percentile marked."""
@@ -346,7 +362,12 @@ def plot_solve_times(run: RunLog, path: Path) -> Path:
         ax.set_ylabel("count")
         ax.grid(alpha=0.3)
     fig.suptitle("Solve times (wall clock, this machine)")
-    return _save(fig, path)
+    return fig
+
+
+def plot_solve_times(run: RunLog, path: Path) -> Path:
+    """Write :func:`solve_times_figure` to ``path``."""
+    return save_figure(solve_times_figure(run), path)
 
 
 # ----------------------------------------------------------------------------- dose maps
@@ -400,7 +421,7 @@ def dose_colorbar(fig: Any, image: Any, cax: Any, *, nominal: float) -> Any:
     return cb
 
 
-def plot_dose(dep: Any, run: RunLog, path: Path, *, nominal: float) -> Path:
+def dose_figure(dep: Any, run: RunLog, *, nominal: float) -> Any:
     """Dose map over the canopy plane with the foliage band (stacked panels of at most
     :data:`PANEL_WIDTH` for long rows), cropped to where liquid landed (:func:`dose_window`),
     and below it the dose histogram over the foliage. ``dep`` is a
@@ -441,7 +462,12 @@ def plot_dose(dep: Any, run: RunLog, path: Path, *, nominal: float) -> Path:
     ax_hist.set_title("Dose over the foliage", fontsize=10)
     ax_hist.legend(fontsize=8, loc="upper right")
     ax_hist.grid(alpha=0.3)
-    return _save(fig, path)
+    return fig
+
+
+def plot_dose(dep: Any, run: RunLog, path: Path, *, nominal: float) -> Path:
+    """Write :func:`dose_figure` to ``path``."""
+    return save_figure(dose_figure(dep, run, nominal=nominal), path)
 
 
 def write_run_figures(
