@@ -254,9 +254,7 @@ def test_x_components_are_three_panels_without_a_twin_axis(short_run: RunLog) ->
     ax_p, ax_a, ax_v = fig.axes
     boxes = [ax.get_position() for ax in fig.axes]
     assert all(a.y0 >= b.y1 for a, b in itertools.pairwise(boxes))  # stacked, not on top
-    assert {r"measured $p_{S,x}$", r"reference $p_{S,x}$", r"base $p_{B,x}$"} <= set(
-        _lines(ax_p)
-    )
+    assert {r"measured $p_{S,x}$", r"reference $p_{S,x}$", r"base $p_{B,x}$"} <= set(_lines(ax_p))
     assert r"arm $p_{A,x}$" in _lines(ax_a)
     assert {"base speed", "commanded"} <= set(_lines(ax_v))
     ref, meas = _lines(ax_p)[r"reference $p_{S,x}$"], _lines(ax_p)[r"measured $p_{S,x}$"]
@@ -322,7 +320,7 @@ def test_the_dose_figure_is_cropped_in_ml_per_m2_with_contrasting_boundaries(
     (image,) = ax_map.get_images()
     assert np.nanmax(image.get_array()) == pytest.approx(1e3 * dep.dose.max())
     # cropped: less than the whole grid, but all the foliage and liquid
-    x0, x1, z0, z1 = dep.grid.extent
+    z0, z1 = dep.grid.extent[2:]
     zlo, zhi = ax_map.get_ylim()
     assert zhi - zlo < 0.8 * (z1 - z0)
     assert zlo <= short_run.row.z_min and zhi >= short_run.row.z_max
@@ -382,15 +380,25 @@ def test_the_dose_maps_of_a_long_row_stretch_height_and_say_so(
 def test_the_tradeoff_figure() -> None:
     keys = ("vinespray", "constant_speed_arm", "boom", "sensing_boom")
     points = [
-        SweepPoint(key=k, width_scale=w, offset_scale=o, spray_width=0.1 * w,
-                   row_time_s=10.0 * (i + 1) / w, coverage=0.9 + 0.02 * w, waste=0.1 * o + 0.1 * i,
-                   overdose=0.0, liquid_l=0.5)  # fmt: skip
+        SweepPoint(
+            key=k,
+            width_scale=w,
+            offset_scale=o,
+            spray_width=0.1 * w,
+            row_time_s=10.0 * (i + 1) / w,
+            coverage=0.9 + 0.02 * w,
+            waste=0.1 * o + 0.1 * i,
+            overdose=0.0,
+            liquid_l=0.5,
+        )
         for i, k in enumerate(keys)
         for w, o in itertools.product((0.8, 1.0, 1.25), (0.85, 1.15))
     ]
     fig = tradeoff_figure(points)
     ax_w, ax_t = fig.axes
-    assert [t.get_text() for t in ax_w.get_legend().get_texts()] == [LABELS[k] for k in keys]
+    assert ax_t.get_yscale() == "log"
+    legend = [t.get_text() for t in ax_w.get_legend().get_texts()]
+    assert legend == [*(LABELS[k] for k in keys), "99 % coverage"]
     markers = [line for line in ax_w.get_lines() if line.get_linestyle() == "None"]
     assert [len(line.get_xdata()) for line in markers] == [6] * len(keys)
     assert not _overlaps(fig)

@@ -202,13 +202,18 @@ def tradeoff_figure(points: Sequence[SweepPoint]) -> Any:
         kw = {"marker": markers.get(key, "o"), "ls": "none", "label": LABELS[key], "alpha": 0.8}
         ax_w.plot(cov, [100 * p.waste for p in pts], **kw)
         ax_t.plot(cov, [p.row_time_s for p in pts], **kw)
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
     for ax in (ax_w, ax_t):
-        ax.axvline(99.0, color="k", lw=0.6, ls=":")
+        ax.axvline(99.0, color="k", lw=0.8, ls=":", label="99 % coverage")
         ax.set_xlabel("coverage [%]")
         ax.grid(alpha=0.3)
     ax_w.set_ylabel("waste [%]")
     ax_t.set_ylabel("row time [s]")
     ax_t.set_yscale("log")
+    ax_t.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax_t.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+    ax_t.yaxis.set_minor_formatter(NullFormatter())
     ax_w.legend(fontsize=8)
     fig.suptitle("spray width and edge offset sweep (kinematic plant)", fontsize=10)
     fig.tight_layout()

@@ -294,7 +294,7 @@ def orientation_figure(run: RunLog) -> Any:
     pitch, yaw = spray_angles(run.best("d_spray"))
     windows = _time_windows(t)
     fig, axes = plt.subplots(
-        len(windows), 1, figsize=(13, 0.6 + 2.6 * len(windows)), squeeze=False,
+        len(windows), 1, figsize=(13, 0.6 + 2.6 * len(windows)), squeeze=False, sharey=True,
         layout="constrained",
     )  # fmt: skip
     for ax, (a, b) in zip(axes[:, 0], windows, strict=True):
@@ -344,7 +344,7 @@ def solve_times_figure(run: RunLog) -> Any:
     ax_t.set_xlabel("t [s]")
     ax_t.set_ylabel("solve time [ms]")
     ax_t.set_yscale("log")
-    ax_t.legend(fontsize=8, markerscale=4)
+    ax_t.legend(fontsize=8, markerscale=4, loc="upper right")
     ax_t.grid(alpha=0.3)
     every = np.concatenate([v for _, v, _, _ in series])
     bins = np.geomspace(every.min(), every.max() * 1.01 + 1e-9, 50) if every.size else np.arange(2)
