@@ -32,7 +32,7 @@ from vinespray.runlog import COLUMNS, RunLog, derived_columns
 from vinespray.sim.config import SimConfig
 from vinespray.sim.loop import simulate
 from vinespray.spray import Deposit
-from vinespray.spray.deposition import CanopyGrid, foliage_fraction
+from vinespray.spray.deposition import CanopyGrid, DepositionConfig, foliage_fraction
 
 ROOT = Path(__file__).resolve().parents[1]
 LONG_ROW = ROOT / "examples" / "rows" / "long_row_50m.yaml"
@@ -121,9 +121,10 @@ def comparison(short_row: Row, short_dose: tuple[Deposit, float, dict[str, float
 def long_comparison(
     long_row: Row, short_dose: tuple[Deposit, float, dict[str, float]]
 ) -> Comparison:
-    """The 50 m row with the nominal dose on its foliage (a dose map only needs a grid)."""
+    """The 50 m row with the nominal dose on its foliage (a dose map only needs a grid), on
+    4 cm cells."""
     template, nominal, spray = short_dose
-    grid = CanopyGrid.for_row(long_row)
+    grid = CanopyGrid.for_row(long_row, DepositionConfig(cell_size=0.04))  # coarse: fast
     foliage = foliage_fraction(long_row, grid)
     dep = Deposit(
         grid=grid,
@@ -401,5 +402,19 @@ def test_the_tradeoff_figure() -> None:
     assert legend == [*(LABELS[k] for k in keys), "99 % coverage"]
     markers = [line for line in ax_w.get_lines() if line.get_linestyle() == "None"]
     assert [len(line.get_xdata()) for line in markers] == [6] * len(keys)
+    assert not _overlaps(fig)
+    _close(fig)
+
+
+def test_figure5_draws_the_reference_on_top() -> None:
+    from vinespray.experiments.figure5 import figure5_cases
+    from vinespray.report.figure5 import figure5_figure
+
+    fig = figure5_figure(figure5_cases())
+    for ax in fig.axes[:3]:
+        lines = _lines(ax)
+        ref, p_sx = lines["reference $p_{S,x}$"], lines["$p_{S,x}$"]
+        assert ref.get_zorder() > max(line.get_zorder() for line in ax.get_lines() if line != ref)
+        assert ref.get_linewidth() < p_sx.get_linewidth()
     assert not _overlaps(fig)
     _close(fig)
