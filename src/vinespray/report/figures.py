@@ -3,9 +3,11 @@ spray dose, and the dose-map drawing the comparison shares. Only this module (an
 report modules that draw through it) imports matplotlib; it uses the Agg backend.
 
 Long rows are drawn in stacked panels of at most :data:`PANEL_WIDTH` metres (:func:`_panels`) so
-a 50 m row stays as readable as a 3 m one. Lines that are compared are drawn so both stay
+a 50 m row stays as readable as a 3 m one, and plots over time in panels of at most
+:data:`TIME_PANEL` seconds. Lines that are compared are drawn so both stay
 visible: the measured path as a wide light line underneath, the reference (or plan) as a thin
-dark line on top.
+dark line on top. Each ``*_figure`` function returns the matplotlib Figure (the tests inspect
+it); each ``plot_*`` writes it as PNG.
 """
 
 from __future__ import annotations
@@ -154,7 +156,12 @@ def tracking_figure(run: RunLog, *, against: str) -> Any:
     The measured path is the wide light line, the reference (solid where the pump is on, dotted
     where it is off) or the plan the thin line on top. Only the samples tracking is judged on
     are drawn (:func:`vinespray.report.metrics.tracking_mask`). Long rows are drawn in stacked
-    panels of at most :data:`PANEL_WIDTH` each."""
+    panels of at most :data:`PANEL_WIDTH` each.
+
+    The short vertical pieces of the reference at a segment's ends are its boundary pass
+    reaching the corners (``corner_offset`` inside the ends, beyond the ``boundary_offset``
+    band, :mod:`vinespray.reference.pattern`): the reference goes there; the spray frame cuts
+    those corners by a few centimetres."""
     plt = pyplot()
     c = run.columns
     mask = tracking_mask(run)
