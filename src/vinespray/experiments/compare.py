@@ -71,7 +71,7 @@ LABELS = {
     "boom": "conventional boom",
     "sensing_boom": "canopy-sensing boom",
 }
-MAIN = ("vinespray", "constant_speed_arm", "boom", "sensing_boom")  # the four dose maps
+MAIN = ("vinespray", "constant_speed_arm", "boom", "sensing_boom")  # the methods of the sweep
 
 Progress = Callable[[str], None]
 
