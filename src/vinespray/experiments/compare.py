@@ -136,8 +136,11 @@ def _with_plant(config: RunConfig, plant: str | None) -> RunConfig:
 
 
 def _arm_result(key: str, run: RunLog, nominal: float, notes: str = "") -> MethodResult:
-    dep, metrics = spray_deposit(run)
-    metrics["nominal_dose_l_per_m2"] = nominal
+    dep, _ = spray_deposit(run)
+    ref = run.config.reference
+    metrics = spray_metrics(
+        dep, reference_speed=ref.speed, spray_width=ref.spray_width, nominal=nominal
+    ).as_dict()
     t = run.columns["t"]
     span = float(t[-1] - t[0])
     p_base = run.best("p_base")
@@ -265,9 +268,22 @@ def constant_speed_config(config: RunConfig, *, height_offset: float | None = No
 
 
 def _paper_for(config: RunConfig) -> RunConfig:
-    """The paper's set-up on this run's robot, nozzle, deposition and plant."""
-    return paper_config().replace(
-        robot=config.robot, nozzle=config.nozzle, deposition=config.deposition, sim=config.sim
+    """The paper's set-up on this run's robot, nozzle, deposition, dose and plant: its plain
+    lawnmower at its constant 0.3 m/s, the flow following the speed so that it lays the run's
+    dose."""
+    paper = paper_config()
+    ref = dataclasses.replace(
+        paper_reference(config.nozzle),
+        speed=config.reference.speed,
+        max_speed=CONSTANT_PATH_SPEED / CAP_MARGIN,
+    )
+    return paper.replace(
+        reference=ref,
+        robot=config.robot,
+        nozzle=config.nozzle,
+        deposition=config.deposition,
+        dose=config.dose,
+        sim=config.sim,
     )
 
 
@@ -361,8 +377,8 @@ def sweep(
     progress: Progress | None = None,
 ) -> list[SweepPoint]:
     """Coverage, waste and row time of each method in ``keys`` over the grid of spray width and
-    offset scales, on the kinematic plant (it takes minutes on a 15 m row). Each point is
-    judged against its own nominal dose (its own spray width)."""
+    offset scales, on the kinematic plant (it takes minutes on a 15 m row). Each point's dose
+    speed is derived for its spray width, so every point lays the run's dose."""
     base = (config or RunConfig()).replace(sim=SimConfig(plant="kinematic"))
 
     nozzle = base.nozzle
@@ -370,9 +386,12 @@ def sweep(
     say = progress or (lambda _label: None)
     points: list[SweepPoint] = []
     for ws, osc in itertools.product(width_scales, offset_scales):
-        derived = reference_for_nozzle(nozzle, speed=base.reference.speed, offset_scale=osc)
-        ref = dataclasses.replace(derived, spray_width=round(ws * derived.spray_width, 4))
-        cfg = base.replace(reference=ref)
+        derived = reference_for_nozzle(nozzle, speed=None, offset_scale=osc)  # (dose speed: auto)
+        assert derived.spray_width is not None
+        cfg = base.replace(
+            reference=dataclasses.replace(derived, spray_width=round(ws * derived.spray_width, 4))
+        )
+        ref = cfg.reference
         nominal = nominal_dose(nozzle, reference_speed=ref.speed, spray_width=ref.spray_width)
         for key in keys:
             say(f"{LABELS[key]} width x{ws:g} offsets x{osc:g}")

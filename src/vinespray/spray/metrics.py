@@ -63,15 +63,23 @@ def nominal_dose(nozzle: NozzleConfig, *, reference_speed: float, spray_width: f
     return float(nozzle.flow_l_per_s / (reference_speed * spray_width))
 
 
-def spray_metrics(dep: Deposit, *, reference_speed: float, spray_width: float) -> SprayMetrics:
+def spray_metrics(
+    dep: Deposit,
+    *,
+    reference_speed: float,
+    spray_width: float,
+    nominal: float | None = None,
+) -> SprayMetrics:
     """Metrics of ``dep`` against the nominal dose of ``reference_speed`` [m/s] and
-    ``spray_width`` [m].
+    ``spray_width`` [m], or against ``nominal`` [L/m^2] when given (to judge several methods by
+    one dose).
 
     Waste counts everything sprayed that is not on the foliage: above, below, in gaps, beyond the
     segment ends, off the grid and off the plane; with nothing sprayed it is 0. The CV is NaN
     when no liquid reached the foliage.
     """
-    nominal = nominal_dose(dep.nozzle, reference_speed=reference_speed, spray_width=spray_width)
+    if nominal is None:
+        nominal = nominal_dose(dep.nozzle, reference_speed=reference_speed, spray_width=spray_width)
     w = dep.foliage
     area = float(w.sum())
     require(area > 0, "foliage", area, "the grid holds no foliage")
