@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 import string
 from pathlib import Path
 
@@ -133,7 +134,10 @@ def _seg(**fields: str) -> str:
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("colour: red\n" + _seg(), "colour: unknown key (known keys: version, name, segments)"),
+        (
+            "colour: red\n" + _seg(),
+            "colour: unknown key (known keys: version, name, canopy_y, segments)",
+        ),
         (_seg(width="1"), "segments[0].width: unknown key (known keys: x, lower, upper)"),
         ("name: r\n", "segments: missing"),
         ("segments: []\n", "segments: empty"),
@@ -515,3 +519,63 @@ def test_fuzz_strategies_reach_valid_rows(tmp_path):
         return _parses(lambda: load_row(path))
 
     find(_csv_like(), csv_parses, settings=fast)
+
+
+# ------------------------------------------------------------------------- canopy_y (optional)
+
+
+def test_canopy_y_round_trips_in_yaml_and_csv(tmp_path):
+    row = load_row(ROWS / "demo_row.yaml")
+    assert row.canopy_y is None and "canopy_y" not in row_to_mapping(row)
+    with_y = Row(segments=row.segments, name=row.name, canopy_y=0.8625)
+    assert with_y != row
+    for name in ("r.yaml", "r.csv"):
+        save_row(with_y, tmp_path / name, comment="detected")
+        back = load_row(tmp_path / name)
+        assert back == with_y and back.canopy_y == 0.8625
+    assert "# canopy_y: 0.8625\n" in (tmp_path / "r.csv").read_text()
+    assert parse_row(yaml.safe_load(DEMO_YAML + "canopy_y: 1\n")).canopy_y == 1.0
+
+
+@pytest.mark.parametrize(
+    ("value", "what"),
+    [
+        ("-0.2", "-0.2: must be a distance in (0, 10.0] m"),
+        ("0", "0.0: must be a distance"),
+        ("11", "11.0: must be a distance"),
+        (".nan", "nan: must be"),
+        ("true", "True: expected a number"),
+        ("'0.9'", "'0.9': expected a number"),
+        ("[0.9]", "a list of 1 items: expected a number"),
+    ],
+)
+def test_bad_canopy_y_in_yaml_is_named(tmp_path, value, what):
+    path = write(tmp_path, "r.yaml", DEMO_YAML + f"canopy_y: {value}\n")
+    with pytest.raises(RowError) as info:
+        load_row(path)
+    assert str(info.value).startswith(f"{path}: canopy_y = ")
+    assert what in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("line", "what"),
+    [
+        ("# canopy_y: abc", "line 1: canopy_y = 'abc': expected a number"),
+        ("# canopy_y: nan", "line 1: canopy_y = 'nan': must be a finite number"),
+        ("# canopy_y: -1", "line 1: canopy_y = -1.0: must be a distance"),
+        ("# canopy_y: 1\n# canopy_y: 1", "line 2: canopy_y given twice (first on line 1)"),
+    ],
+)
+def test_bad_canopy_y_in_csv_is_named(tmp_path, line, what):
+    path = write(tmp_path, "r.csv", f"{line}\nsegment,x,lower,upper\n0,0,0.5,1\n0,1,0.5,1\n")
+    with pytest.raises(RowError, match=re.escape(what)):
+        load_row(path)
+
+
+def test_canopy_y_in_the_model_is_checked_and_a_comment_cannot_fake_it(tmp_path):
+    seg = make_segment([0.0, 1.0], [0.5, 0.5], [1.0, 1.0])
+    with pytest.raises(RowError, match=r"canopy_y = inf: must be a distance"):
+        Row(segments=(seg,), canopy_y=float("inf"))
+    assert Row(segments=(seg,), canopy_y=np.float32(0.5)).canopy_y == 0.5
+    with pytest.raises(RowError, match="would read as the row's canopy_y"):
+        save_row(Row(segments=(seg,)), tmp_path / "r.csv", comment="canopy_y: 3")

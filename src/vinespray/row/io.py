@@ -4,6 +4,7 @@ YAML, version 1 (heights [m] above the ground, ``x`` [m] along the row)::
 
     version: 1                  # optional; other versions are rejected
     name: demo-row              # optional, free text
+    canopy_y: 0.86              # optional [m]: the canopy's distance from the vehicle's path
     segments:                   # required, at least one, in order along the row
       - x:     [0.0, 0.6, 1.2]  # strictly increasing, >= 0, at least 2 points
         lower: [0.5, 0.45, 0.5] # lower foliage boundary, >= 0
@@ -11,7 +12,8 @@ YAML, version 1 (heights [m] above the ground, ``x`` [m] along the row)::
 
 CSV: optional ``#`` comment lines and blank lines, then the header ``segment,x,lower,upper`` and
 one point per line. ``segment`` is the index (0, 1, 2, ...) grouping the points of a segment, in
-order. A comment line ``# name: <text>`` before the header gives the row's name.
+order. A comment line ``# name: <text>`` before the header gives the row's name, and
+``# canopy_y: <number>`` its canopy distance [m].
 
 Every problem (unreadable file, syntax error, wrong type, NaN, bad geometry) raises
 :class:`~vinespray.errors.RowError` with a one-line message naming the file, the place (segment,
@@ -36,6 +38,7 @@ from vinespray.errors import RowError
 from vinespray.io_util import atomic_write
 from vinespray.row.model import (
     Row,
+    canopy_y_problem,
     first_overlap,
     make_segment,
     overlap_problem,
@@ -46,9 +49,10 @@ FORMAT_VERSION = 1
 CSV_HEADER = ("segment", "x", "lower", "upper")
 YAML_SUFFIXES = (".yaml", ".yml")
 CSV_SUFFIXES = (".csv",)
-_TOP_KEYS = ("version", "name", "segments")
+_TOP_KEYS = ("version", "name", "canopy_y", "segments")
 _SEGMENT_KEYS = ("x", "lower", "upper")
 _NAME_DIRECTIVE = "name:"
+_CANOPY_DIRECTIVE = "canopy_y:"
 _MAX_REPR = 60
 
 # ASCII decimal numbers only: no "nan", "inf", underscores or non-ASCII digits.
@@ -185,6 +189,12 @@ def parse_row(data: object, *, source: str | None = None) -> Row:
         name = ""
     elif not isinstance(name, str):
         raise RowError(f"{pre}name = {_show(name)}: expected a string (quote it)")
+    canopy_y = None
+    if "canopy_y" in data:
+        canopy_y = _number(data["canopy_y"], f"{pre}canopy_y")
+        problem = canopy_y_problem(canopy_y)
+        if problem is not None:
+            raise RowError(f"{pre}canopy_y = {problem}")
     if "segments" not in data:
         raise RowError(f"{pre}segments: missing (a list of at least one segment is needed)")
     raw = data["segments"]
@@ -204,20 +214,20 @@ def parse_row(data: object, *, source: str | None = None) -> Row:
                 raise RowError(f"{where}.{key}: missing")
             fields[key] = _numbers(seg[key], f"{where}.{key}")
         segments.append(make_segment(**fields, index=i, source=source))
-    return Row(segments=tuple(segments), name=name, source=source)
+    return Row(segments=tuple(segments), name=name, source=source, canopy_y=canopy_y)
 
 
 def row_to_mapping(row: Row) -> dict[str, Any]:
-    """The row as plain data (``version``, ``name``, ``segments``), the inverse of
-    :func:`parse_row`. Numbers are Python floats."""
-    return {
-        "version": FORMAT_VERSION,
-        "name": row.name,
-        "segments": [
-            {key: [float(v) for v in getattr(seg, key)] for key in _SEGMENT_KEYS}
-            for seg in row.segments
-        ],
-    }
+    """The row as plain data (``version``, ``name``, ``canopy_y`` when the row has one,
+    ``segments``), the inverse of :func:`parse_row`. Numbers are Python floats."""
+    out: dict[str, Any] = {"version": FORMAT_VERSION, "name": row.name}
+    if row.canopy_y is not None:
+        out["canopy_y"] = float(row.canopy_y)
+    out["segments"] = [
+        {key: [float(v) for v in getattr(seg, key)] for key in _SEGMENT_KEYS}
+        for seg in row.segments
+    ]
+    return out
 
 
 def _comment_lines(comment: str | None) -> list[str]:
@@ -264,6 +274,8 @@ def _csv_number(text: str, where: str) -> float:
 def _parse_csv(text: str, source: str) -> Row:
     name = ""
     name_line = 0
+    canopy_y: float | None = None
+    canopy_line = 0
     header_seen = False
     # per segment: its points and the file line of each
     groups: list[tuple[list[list[float]], list[int]]] = []
@@ -280,6 +292,15 @@ def _parse_csv(text: str, source: str) -> Row:
                     raise RowError(f"{at}: name given twice (first on line {name_line})")
                 name_line = number
                 name = line.split(_NAME_DIRECTIVE, 1)[1].removeprefix(" ")
+            elif not header_seen and body.startswith(_CANOPY_DIRECTIVE):
+                if canopy_line:
+                    raise RowError(f"{at}: canopy_y given twice (first on line {canopy_line})")
+                canopy_line = number
+                value = _csv_number(body[len(_CANOPY_DIRECTIVE) :].strip(), f"{at}: canopy_y")
+                problem = canopy_y_problem(value)
+                if problem is not None:
+                    raise RowError(f"{at}: canopy_y = {problem}")
+                canopy_y = value
             continue
         cells = [c.strip() for c in line.split(",")]
         if not header_seen:
@@ -331,7 +352,7 @@ def _parse_csv(text: str, source: str) -> Row:
             f"{source}: line {groups[i_bad][1][0]}: segments[{i_bad}].x[0] = "
             f"{overlap_problem(tuple(segments), i_bad)}"
         )
-    return Row(segments=tuple(segments), name=name, source=source)
+    return Row(segments=tuple(segments), name=name, source=source, canopy_y=canopy_y)
 
 
 def _csv_text(row: Row, comment: str | None, source: str) -> str:
@@ -339,12 +360,16 @@ def _csv_text(row: Row, comment: str | None, source: str) -> str:
         raise RowError(f"{source}: name = {_show(row.name)}: a CSV row name must be one line")
     lines = _comment_lines(comment)
     for line in lines:
-        if line[1:].strip().startswith(_NAME_DIRECTIVE):
+        body = line[1:].strip()
+        if body.startswith(_NAME_DIRECTIVE) or body.startswith(_CANOPY_DIRECTIVE):
+            what = "name" if body.startswith(_NAME_DIRECTIVE) else "canopy_y"
             raise RowError(
-                f"{source}: comment line {_show(line)} would read as the row's name; reword it"
+                f"{source}: comment line {_show(line)} would read as the row's {what}; reword it"
             )
     if row.name:
         lines.append(f"# {_NAME_DIRECTIVE} {row.name}")
+    if row.canopy_y is not None:
+        lines.append(f"# {_CANOPY_DIRECTIVE} {float(row.canopy_y)!r}")
     lines.append(",".join(CSV_HEADER))
     for i, seg in enumerate(row.segments):
         for x, lo, up in zip(seg.x, seg.lower, seg.upper, strict=True):

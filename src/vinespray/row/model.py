@@ -145,17 +145,44 @@ def first_overlap(segments: tuple[Segment, ...]) -> int | None:
     return None
 
 
+CANOPY_Y_MAX = 10.0  # [m] the farthest canopy a row file may name
+
+
+def canopy_y_problem(value: object) -> str | None:
+    """What is wrong with a row's ``canopy_y`` (starting with the value), else None (also for
+    None: not given)."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        return f"{value!r}: expected a number [m]"
+    y = float(value)
+    if not math.isfinite(y) or not 0.0 < y <= CANOPY_Y_MAX:
+        return f"{y}: must be a distance in (0, {CANOPY_Y_MAX}] m from the path"
+    return None
+
+
 @dataclass(frozen=True)
 class Row:
-    """A vineyard row: segments of vines in order along ``x``, not overlapping."""
+    """A vineyard row: segments of vines in order along ``x``, not overlapping.
+
+    ``canopy_y`` [m], optional: the canopy's distance from the vehicle's path (the path is
+    y = 0, +y toward the canopy), e.g. as measured by :mod:`vinespray.perception`; ``None`` when
+    the row does not say (the run configuration's ``robot.canopy_y`` applies).
+    """
 
     segments: tuple[Segment, ...]
     name: str = ""
     source: str | None = field(default=None, compare=False)
+    canopy_y: float | None = None
 
     def __post_init__(self) -> None:
         where = _where(self.source)
         object.__setattr__(self, "segments", tuple(self.segments))
+        problem = canopy_y_problem(self.canopy_y)
+        if problem is not None:
+            raise RowError(f"{where}canopy_y = {problem}")
+        if self.canopy_y is not None:
+            object.__setattr__(self, "canopy_y", float(self.canopy_y))
         if not self.segments:
             raise RowError(f"{where}segments: at least one segment is needed")
         i = first_overlap(self.segments)
