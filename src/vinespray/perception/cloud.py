@@ -1,0 +1,334 @@
+"""Point clouds from files: PLY, PCD, LAS/LAZ, XYZ text and scan folders, into the row frame.
+
+The **row frame**: ``x`` [m] along the row (the row starts at x = 0), ``y`` [m] horizontal
+across it, positive from the vehicle's path (y = 0) toward the canopy, ``z`` [m] up. A cloud in
+another frame is brought into it with a 4x4 row-from-sensor matrix (:func:`read_transform`).
+
+Readers (the field's libraries, not hand-written parsers, except for plain text):
+
+- ``.ply`` (ascii and binary): plyfile, the ``vertex`` element's ``x``, ``y``, ``z``;
+- ``.pcd`` (ascii, binary, binary_compressed): pypcd4, fields ``x``, ``y``, ``z``;
+- ``.las`` / ``.laz``: laspy (LAZ needs its ``lazrs`` backend: the optional extra ``las``);
+- ``.xyz`` / ``.txt`` / ``.csv``: text, ``x y z`` per line (whitespace or commas; further
+  columns are ignored), ``#`` comment lines and blank lines skipped. numpy's ``loadtxt`` reads it;
+  a file it refuses is read again line by line to name the line that is wrong;
+- a folder written by ``vinespray scan``: its ``cloud.ply`` (already in the row frame).
+
+Every problem raises :class:`CloudError` with a one-line message naming the file and the place.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vinespray.errors import VinesprayError
+
+log = logging.getLogger(__name__)
+
+FloatArray = NDArray[np.float64]
+
+PLY_SUFFIXES = (".ply",)
+PCD_SUFFIXES = (".pcd",)
+LAS_SUFFIXES = (".las", ".laz")
+TEXT_SUFFIXES = (".xyz", ".txt", ".csv")
+#: the scan folder's fused cloud (see docs/scan.md)
+SCAN_CLOUD = "cloud.ply"
+#: [m] a cloud in metres spans less than this; more means millimetres (or another unit)
+MAX_EXTENT_M = 200.0
+
+
+class CloudError(VinesprayError):
+    """A point cloud or a transform file cannot be used (file, place and value named)."""
+
+
+def _read_bytes(path: Path) -> bytes:
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise CloudError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise CloudError(f"{path}: is a directory without {SCAN_CLOUD}") from None
+    except OSError as exc:
+        raise CloudError(f"{path}: cannot read: {exc.strerror or exc}") from None
+
+
+# ------------------------------------------------------------------------------------- text
+
+_SPLIT = re.compile(r"[\s,]+")
+
+
+def parse_xyz(text: str, *, source: str = "<text>") -> FloatArray:
+    """(n, 3) points from XYZ text: ``x y z`` per line, whitespace or commas between numbers,
+    further columns ignored, ``#`` comments (whole lines or after the numbers) and blank lines
+    skipped. Raises :class:`CloudError` naming the first bad line."""
+    body = text.replace(",", " ")
+    try:
+        with np.errstate(all="ignore"):
+            data = np.loadtxt(io.StringIO(body), comments="#", ndmin=2, dtype=float)
+        if data.size == 0:
+            return np.empty((0, 3))
+        if data.shape[1] >= 3:
+            return np.ascontiguousarray(data[:, :3], dtype=np.float64)
+    except ValueError:
+        pass
+    return _parse_xyz_lines(text, source)
+
+
+def _parse_xyz_lines(text: str, source: str) -> FloatArray:
+    """The slow reader that names the line: only runs on a file ``loadtxt`` refused."""
+    rows: list[list[float]] = []
+    width = None
+    for number, line in enumerate(text.splitlines(), start=1):
+        content = line.split("#", 1)[0].strip()
+        if not content:
+            continue
+        cells = [c for c in _SPLIT.split(content) if c]
+        at = f"{source}: line {number}"
+        if len(cells) < 3:
+            raise CloudError(f"{at}: has {len(cells)} value(s), expected x y z")
+        if width is not None and len(cells) != width:
+            raise CloudError(f"{at}: has {len(cells)} values, the lines before have {width}")
+        width = len(cells)
+        values = []
+        for name, cell in zip("xyz", cells[:3], strict=True):
+            try:
+                values.append(float(cell))
+            except ValueError:
+                shown = repr(cell[:30])
+                raise CloudError(f"{at}: {name} = {shown}: expected a number") from None
+        for cell in cells[3:]:
+            try:
+                float(cell)
+            except ValueError:
+                raise CloudError(f"{at}: {cell[:30]!r}: expected a number") from None
+        rows.append(values)
+    if not rows:
+        return np.empty((0, 3))
+    return np.array(rows, dtype=np.float64)
+
+
+def _read_text_cloud(path: Path) -> FloatArray:
+    data = _read_bytes(path)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise CloudError(
+            f"{path}: byte {exc.start}: not UTF-8 text (an XYZ file is text)"
+        ) from None
+    return parse_xyz(text, source=str(path))
+
+
+# ------------------------------------------------------------------------------ binary formats
+
+
+def _read_ply(path: Path) -> FloatArray:
+    import plyfile
+
+    _read_bytes(path)  # the same errors as the other readers for missing/unreadable files
+    try:
+        ply = plyfile.PlyData.read(str(path))
+    except Exception as exc:  # plyfile raises PlyParseError, ValueError, struct.error, ...
+        raise CloudError(f"{path}: not a readable PLY file ({_one_line(exc)})") from None
+    try:
+        vertex = ply["vertex"]
+    except KeyError:
+        raise CloudError(f"{path}: PLY file has no 'vertex' element") from None
+    names = vertex.data.dtype.names or ()
+    missing = [k for k in "xyz" if k not in names]
+    if missing:
+        raise CloudError(f"{path}: PLY vertex has no {', '.join(missing)} (has {', '.join(names)})")
+    return np.column_stack([np.asarray(vertex[k], dtype=np.float64) for k in "xyz"])
+
+
+def _read_pcd(path: Path) -> FloatArray:
+    from pypcd4 import PointCloud
+
+    _read_bytes(path)
+    try:
+        pc = PointCloud.from_path(path)
+    except Exception as exc:  # pypcd4 raises ValueError, pydantic errors, ...
+        raise CloudError(f"{path}: not a readable PCD file ({_one_line(exc)})") from None
+    missing = [k for k in "xyz" if k not in pc.fields]
+    if missing:
+        raise CloudError(f"{path}: PCD has no field {', '.join(missing)}")
+    return np.asarray(pc.numpy(("x", "y", "z")), dtype=np.float64).reshape(-1, 3)
+
+
+def _read_las(path: Path) -> FloatArray:
+    try:
+        import laspy
+    except ImportError:
+        raise CloudError(
+            f"{path}: reading LAS/LAZ needs laspy: pip install 'vinespray[las]'"
+        ) from None
+    _read_bytes(path)
+    try:
+        las = laspy.read(str(path))
+    except laspy.errors.LaspyException as exc:
+        text = _one_line(exc)
+        if "backend" in text.lower() or ("laz" in text.lower() and "decompress" in text.lower()):
+            raise CloudError(
+                f"{path}: reading LAZ needs a laspy backend: pip install 'vinespray[las]'"
+            ) from None
+        raise CloudError(f"{path}: not a readable LAS/LAZ file ({text})") from None
+    except Exception as exc:
+        raise CloudError(f"{path}: not a readable LAS/LAZ file ({_one_line(exc)})") from None
+    return np.column_stack(
+        [np.asarray(las.x, dtype=np.float64), np.asarray(las.y), np.asarray(las.z)]
+    ).astype(np.float64)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())[:200] or type(exc).__name__
+
+
+# ---------------------------------------------------------------------------- transform, checks
+
+
+def read_transform(path: str | os.PathLike[str]) -> FloatArray:
+    """(4, 4) row-from-sensor rigid transform from a text file: four lines of four numbers
+    (whitespace or commas, ``#`` comments). The last line must be ``0 0 0 1`` and the rotation
+    proper (orthonormal, determinant +1, to 1e-6)."""
+    source = Path(path)
+    data = _read_bytes(source)
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        raise CloudError(
+            f"{source}: not a text file (expected four lines of four numbers)"
+        ) from None
+    lines = [ln.split("#", 1)[0] for ln in text.splitlines()]
+    rows = [[c for c in _SPLIT.split(ln.strip()) if c] for ln in lines if ln.strip()]
+    if len(rows) != 4 or any(len(r) != 4 for r in rows):
+        raise CloudError(f"{source}: expected a 4x4 matrix: four lines of four numbers")
+    try:
+        m = np.array([[float(c) for c in r] for r in rows])
+    except ValueError:
+        raise CloudError(f"{source}: expected a 4x4 matrix of numbers") from None
+    if not np.all(np.isfinite(m)):
+        raise CloudError(f"{source}: the matrix has a non-finite number")
+    if not np.allclose(m[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9):
+        raise CloudError(f"{source}: last line = {m[3].tolist()}: must be 0 0 0 1")
+    rot = m[:3, :3]
+    if not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6) or np.linalg.det(rot) < 0:
+        raise CloudError(
+            f"{source}: the 3x3 rotation is not a proper rotation (orthonormal, det +1); "
+            "scale the cloud to metres before, not in the transform"
+        )
+    return m
+
+
+def apply_transform(points: FloatArray, transform: FloatArray) -> FloatArray:
+    """(n, 3) points mapped by the (4, 4) row-from-sensor ``transform``."""
+    return points @ transform[:3, :3].T + transform[:3, 3]
+
+
+def check_points(points: FloatArray, *, source: str) -> None:
+    """Raise :class:`CloudError` for an empty cloud, NaN/inf coordinates or a cloud that is not
+    in metres (spanning more than ``MAX_EXTENT_M``: millimetres, most likely)."""
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise CloudError(f"{source}: expected (n, 3) points, got shape {points.shape}")
+    if points.shape[0] == 0:
+        raise CloudError(f"{source}: the cloud has no points")
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise CloudError(
+            f"{source}: point {i} = {points[i].tolist()}: NaN or infinite coordinate "
+            f"({int(bad.sum())} such points); remove them (no-return points?)"
+        )
+    lo = np.percentile(points, 1.0, axis=0)
+    hi = np.percentile(points, 99.0, axis=0)
+    span = float(np.max(hi - lo))
+    if span > MAX_EXTENT_M:
+        raise CloudError(
+            f"{source}: the points span {span:.0f} units: the cloud is not in metres "
+            f"(millimetres? scale it by 0.001); a row's scan spans less than {MAX_EXTENT_M:.0f} m"
+        )
+
+
+def read_points(path: str | os.PathLike[str]) -> FloatArray:
+    """(n, 3) float64 points of a cloud file or scan folder, in the file's own frame, unchecked."""
+    source = Path(path)
+    if source.is_dir():
+        cloud = source / SCAN_CLOUD
+        if not cloud.is_file():
+            raise CloudError(f"{source}: is a directory without {SCAN_CLOUD} (not a scan folder)")
+        return _read_ply(cloud)
+    suffix = source.suffix.lower()
+    if suffix in PLY_SUFFIXES:
+        return _read_ply(source)
+    if suffix in PCD_SUFFIXES:
+        return _read_pcd(source)
+    if suffix in LAS_SUFFIXES:
+        return _read_las(source)
+    if suffix in TEXT_SUFFIXES:
+        return _read_text_cloud(source)
+    if not source.exists():
+        raise CloudError(f"{source}: no such file")
+    known = ", ".join(PLY_SUFFIXES + PCD_SUFFIXES + LAS_SUFFIXES + TEXT_SUFFIXES)
+    raise CloudError(f"{source}: unknown point cloud type {suffix!r} (expected {known})")
+
+
+def read_cloud(
+    path: str | os.PathLike[str], *, transform: FloatArray | str | os.PathLike[str] | None = None
+) -> FloatArray:
+    """(n, 3) float64 points [m] in the row frame from a cloud file or a scan folder.
+
+    ``transform``: a (4, 4) row-from-sensor matrix, or the path of a file holding one
+    (:func:`read_transform`); None when the cloud is already in the row frame. Raises
+    :class:`CloudError` on an empty or unreadable file, NaN coordinates or a cloud not in metres.
+    """
+    points = read_points(path)
+    source = str(path)
+    # NaN and units are checked on the file's own numbers, before any transform
+    check_points(points, source=source)
+    if transform is not None:
+        matrix = (
+            np.asarray(transform, dtype=float)
+            if isinstance(transform, np.ndarray)
+            else read_transform(transform)
+        )
+        if matrix.shape != (4, 4):
+            raise CloudError(f"transform: expected a 4x4 matrix, got shape {matrix.shape}")
+        points = apply_transform(points, matrix)
+    log.info("%s: %d points", source, points.shape[0])
+    return np.ascontiguousarray(points, dtype=np.float64)
+
+
+# -------------------------------------------------------------------------------------- writing
+
+
+def write_ply(path: str | os.PathLike[str], points: FloatArray, *, binary: bool = True) -> None:
+    """Write (n, 3) points as a PLY file (float32 x, y, z; binary little-endian or ascii),
+    atomically, with plyfile."""
+    import plyfile
+
+    from vinespray.io_util import atomic_write
+
+    pts = np.asarray(points, dtype=np.float32)
+    vertex = np.empty(pts.shape[0], dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4")])
+    vertex["x"], vertex["y"], vertex["z"] = pts[:, 0], pts[:, 1], pts[:, 2]
+    element = plyfile.PlyElement.describe(vertex, "vertex")
+    data = plyfile.PlyData([element], text=not binary, comments=["vinespray row frame [m]"])
+    with atomic_write(path, mode="wb") as fh:
+        data.write(fh)
+
+
+__all__ = [
+    "CloudError",
+    "apply_transform",
+    "check_points",
+    "parse_xyz",
+    "read_cloud",
+    "read_points",
+    "read_transform",
+    "write_ply",
+]
