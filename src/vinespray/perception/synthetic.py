@@ -43,9 +43,18 @@ class Clutter:
     missing: float = 0.0  # share of missing returns (dropped in patches)
 
 
+def ground_height(
+    x: FloatArray, y: FloatArray, *, slope_x: float, slope_y: float, bumps: float
+) -> FloatArray:
+    """[m] the test ground's height at ``x``, ``y`` [m] (same shapes): a plane rising
+    ``slope_x`` along and ``slope_y`` across the row, with bumps of amplitude ``bumps`` [m]
+    (shared by the synthetic clouds and the rendered scene)."""
+    bump = bumps * (np.sin(1.7 * x) * np.cos(2.3 * y) + 0.5 * np.sin(0.6 * x + 1.0))
+    return slope_x * x + slope_y * y + bump
+
+
 def _ground_z(x: FloatArray, y: FloatArray, c: Clutter) -> FloatArray:
-    bump = c.bumps * (np.sin(1.7 * x) * np.cos(2.3 * y) + 0.5 * np.sin(0.6 * x + 1.0))
-    return c.slope_x * x + c.slope_y * y + bump
+    return ground_height(x, y, slope_x=c.slope_x, slope_y=c.slope_y, bumps=c.bumps)
 
 
 def _foliage(
@@ -165,4 +174,4 @@ def synthetic_cloud(row: Row, clutter: Clutter | None = None, *, seed: int = 0) 
     return pts
 
 
-__all__ = ["Clutter", "synthetic_cloud"]
+__all__ = ["Clutter", "ground_height", "synthetic_cloud"]
