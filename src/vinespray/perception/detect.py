@@ -170,52 +170,61 @@ class Detection:
 # ------------------------------------------------------------------------------------ ground
 
 
-def _cell_lows(
-    x: FloatArray,
-    y: FloatArray,
-    z: FloatArray,
-    cell: float,
-    *,
-    quantile: float = 0.05,
-    surface: float = 0.0,
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Centres (x, y) and low heights (the ``quantile`` of z) of the (cell x cell) squares
-    holding at least 3 points. Each output has shape (C,)."""
+@dataclass(frozen=True, eq=False)
+class GroundCells:
+    """The (cell x cell) squares in (x, y) holding at least 3 points: centres ``xc``, ``yc``,
+    ``low`` (the 5th percentile of z) and ``surface`` (the median of the points from the low
+    to ``GROUND_SURFACE`` above it: the low itself sits below the ground by the sensor noise).
+    Each has shape (C,) [m]."""
+
+    xc: FloatArray
+    yc: FloatArray
+    low: FloatArray
+    surface: FloatArray
+
+
+def ground_cells(points: FloatArray, cell: float, *, quantile: float = 0.05) -> GroundCells:
+    """The :class:`GroundCells` of (n, 3) ``points`` for squares of side ``cell`` [m]."""
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    y0 = float(y.min())
     ix = np.floor(x / cell).astype(np.int64)
-    iy = np.floor((y - y.min()) / cell).astype(np.int64)
+    iy = np.floor((y - y0) / cell).astype(np.int64)
     key = ix * (int(iy.max()) + 1) + iy
-    order = np.lexsort((z, key))
+    # one argsort by square, then height (z scaled into [0, 0.5) below the next square's key)
+    z0, span = float(z.min()), float(np.ptp(z)) or 1.0
+    order = np.argsort(key + 0.5 * (z - z0) / span, kind="stable")
     key_sorted = key[order]
+    z_sorted = z[order]
     starts = np.flatnonzero(np.r_[True, key_sorted[1:] != key_sorted[:-1]])
     counts = np.diff(np.r_[starts, key_sorted.size])
+    cell_of = np.repeat(np.arange(starts.size), counts)
+    lo_idx = np.floor(quantile * (counts - 1)).astype(np.int64)
+    low = z_sorted[starts + lo_idx]
+    # points from the square's low up to GROUND_SURFACE above it: their median is the surface
+    below = np.bincount(cell_of, weights=z_sorted <= low[cell_of] + GROUND_SURFACE)
+    stop = np.maximum(below.astype(np.int64), lo_idx + 1)
+    surface = z_sorted[starts + (lo_idx + stop - 1) // 2]
     keep = counts >= 3
-    starts, counts = starts[keep], counts[keep]
-    low = z[order[starts + np.floor(quantile * (counts - 1)).astype(np.int64)]]
-    if surface:
-        # the ground's surface: the median of the points from the low to ``surface`` above it
-        # (the low itself sits below the surface by the sensor noise)
-        z_sorted = z[order]
-        stop = np.array(
-            [
-                np.searchsorted(z_sorted[a : a + c], lo + surface)
-                for a, c, lo in zip(starts, counts, low)
-            ]
-        )
-        lo_idx = np.floor(quantile * (counts - 1)).astype(np.int64)
-        mid = starts + (lo_idx + np.maximum(stop, lo_idx + 1) - 1) // 2
-        low = z_sorted[mid]
-    first = order[starts]
-    xc = (ix[first] + 0.5) * cell
-    yc = (iy[first] + 0.5) * cell + y.min()
-    return xc, yc, low
+    first = order[starts[keep]]
+    return GroundCells(
+        xc=(ix[first] + 0.5) * cell,
+        yc=(iy[first] + 0.5) * cell + y0,
+        low=low[keep],
+        surface=surface[keep],
+    )
 
 
 def fit_ground(points: FloatArray, config: DetectConfig) -> Ground:
     """The ground under ``points`` (n, 3) (step 1 of the module docstring); the residual
     along the row is taken from every ground square (see :func:`refine_ground`)."""
-    xc, yc, low = _cell_lows(points[:, 0], points[:, 1], points[:, 2], config.ground_cell)
+    return fit_ground_cells(ground_cells(points, config.ground_cell), config)
+
+
+def fit_ground_cells(cells: GroundCells, config: DetectConfig) -> Ground:
+    """The ground plane fitted to the squares' lows, with the residual along the row."""
+    xc, yc, low = cells.xc, cells.yc, cells.low
     if low.size < 3:
-        z0 = float(np.percentile(points[:, 2], 2.0)) if points.size else 0.0
+        z0 = float(np.min(low)) if low.size else 0.0
         log.warning("too few points to fit the ground; taking it flat at z = %.3f m", z0)
         return Ground((z0, 0.0, 0.0), np.empty(0), np.empty(0))
     # start from the squares at most 0.2 m above their 1 m stretch's median low
@@ -264,15 +273,12 @@ def _residual(
 
 
 def refine_ground(
-    points: FloatArray, ground: Ground, config: DetectConfig, y_range: tuple[float, float]
+    cells: GroundCells, ground: Ground, config: DetectConfig, y_range: tuple[float, float]
 ) -> Ground:
-    """``ground`` with its along-row residual taken from the squares in front of and under the
-    row (y within ``y_range`` [m]), where the foliage's heights are measured from."""
-    xc, yc, low = _cell_lows(
-        points[:, 0], points[:, 1], points[:, 2], config.ground_cell, surface=GROUND_SURFACE
-    )
+    """``ground`` with its along-row residual taken from the squares' surfaces in front of and
+    under the row (y within ``y_range`` [m]), where the foliage's heights are measured from."""
     base = Ground(ground.plane, np.empty(0), np.empty(0))
-    return _residual(base, xc, yc, low, config, y_range=y_range)
+    return _residual(base, cells.xc, cells.yc, cells.surface, config, y_range=y_range)
 
 
 # ---------------------------------------------------------------------------- the nearest row
@@ -509,12 +515,13 @@ def detect_row(
     if pts.shape[0] == 0:
         raise DetectionError("no row found: no points at x >= 0 (the row starts at x = 0)")
 
-    ground = fit_ground(pts, cfg)
+    cells = ground_cells(pts, cfg.ground_cell)
+    ground = fit_ground_cells(cells, cfg)
     h = ground.height(pts)
     y = pts[:, 1]
     above = (y >= cfg.path_clearance) & (h >= cfg.weed_height) & (h <= cfg.max_height)
     y_lo, y_hi = find_row_window(y[above], cfg)
-    ground = refine_ground(pts, ground, cfg, (y_lo - 0.35, y_hi))
+    ground = refine_ground(cells, ground, cfg, (y_lo - 0.35, y_hi))
     h = ground.height(pts)
     inside = (y >= y_lo) & (y <= y_hi) & (h >= cfg.weed_height) & (h <= cfg.max_height)
     rx, rh, ry = pts[inside, 0], h[inside], y[inside]
@@ -573,7 +580,7 @@ def detect_row(
             start,
             end,
             cfg,
-            smooth=max(cfg.smooth, 3.0 * spacing),
+            smooth=max(cfg.smooth, 5.0 * spacing),
         )
         segments.append((xk, lo, up))
     if not segments:
@@ -618,11 +625,13 @@ def detect_row(
         full = in_seg & ~empty
         if empty.any() and full.any():
             arr[empty] = np.interp(xs[empty], xs[full], arr[full])
-    canopy_y = float(np.nanmedian(near)) if np.isfinite(near).any() else 0.5 * (y_lo + y_hi)
+    canopy_y = round(float(np.nanmedian(near)), 4) if np.isfinite(near).any() else 0.5 * (y_lo + y_hi)
 
     row = Row(
         segments=tuple(
-            make_segment(xk, lo, up, index=i) for i, (xk, lo, up) in enumerate(segments)
+            # millimetres are more than enough (and keep the row file readable)
+            make_segment(np.round(xk, 4), np.round(lo, 4), np.round(up, 4), index=i)
+            for i, (xk, lo, up) in enumerate(segments)
         ),
         name=name,
         canopy_y=canopy_y,
