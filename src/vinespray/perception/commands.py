@@ -29,16 +29,16 @@ def register(sub: Any) -> None:
     p.add_argument("--out", required=True, help="scan folder to write (replaced when complete)")
     p.add_argument("--width", type=int, default=848, help="image width [px] (default 848)")
     p.add_argument("--height", type=int, default=480, help="image height [px] (default 480)")
-    p.add_argument(
-        "--frame-spacing", type=_positive, default=0.4, help="travel between frames [m]"
-    )
+    p.add_argument("--frame-spacing", type=_positive, default=0.4, help="travel between frames [m]")
     p.add_argument("--seed", type=int, default=0, help="scene and noise seed")
     p.add_argument("--no-next-row", action="store_true", help="no next row behind")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_scan)
 
     p = sub.add_parser("detect", help="detect a row's foliage in a scan -> row description")
-    p.add_argument("scan", help="point cloud (.ply, .pcd, .las, .laz, .xyz/.txt/.csv) or scan folder")
+    p.add_argument(
+        "scan", help="point cloud (.ply, .pcd, .las, .laz, .xyz/.txt/.csv) or scan folder"
+    )
     p.add_argument("--out", required=True, help="row file to write (.yaml, or .csv)")
     p.add_argument("--figure", help="also write a side view of the detection (PNG)")
     p.add_argument(

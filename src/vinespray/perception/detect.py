@@ -625,7 +625,9 @@ def detect_row(
         full = in_seg & ~empty
         if empty.any() and full.any():
             arr[empty] = np.interp(xs[empty], xs[full], arr[full])
-    canopy_y = round(float(np.nanmedian(near)), 4) if np.isfinite(near).any() else 0.5 * (y_lo + y_hi)
+    canopy_y = (
+        round(float(np.nanmedian(near)), 4) if np.isfinite(near).any() else 0.5 * (y_lo + y_hi)
+    )
 
     row = Row(
         segments=tuple(

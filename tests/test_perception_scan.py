@@ -1,0 +1,101 @@
+"""The simulated depth camera: a small real render of a short row, its scan folder, detection
+on it against the row scanned, and the CLI from scan to row file."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from vinespray.cli import main
+from vinespray.perception import read_cloud
+from vinespray.row import Row, load_row, make_segment
+
+ROW = Row(
+    segments=(
+        make_segment([0.3, 0.8, 1.3], [0.55, 0.5, 0.55], [1.1, 1.3, 1.1]),
+        make_segment([1.9, 2.4, 2.8], [0.5, 0.48, 0.55], [1.0, 1.2, 1.05]),
+    ),
+    name="short",
+)
+
+
+@pytest.fixture(scope="module")
+def scan_dir(tmp_path_factory):
+    from vinespray.row.io import save_row
+
+    tmp = tmp_path_factory.mktemp("scan")
+    save_row(ROW, tmp / "row.yaml")
+    code = main(
+        [
+            "scan",
+            str(tmp / "row.yaml"),
+            "--out",
+            str(tmp / "scan"),
+            "--width",
+            "212",
+            "--height",
+            "120",
+            "--frame-spacing",
+            "0.5",
+            "-q",
+        ]
+    )
+    assert code == 0
+    return tmp
+
+
+def test_scan_folder_layout(scan_dir):
+    out = scan_dir / "scan"
+    meta = json.loads((out / "scan.json").read_text())
+    assert meta["format"] == "vinespray-scan" and meta["version"] == 1
+    cam = meta["camera"]
+    assert cam["width"] == 212 and cam["hfov_deg"] == 90.0
+    assert cam["fx"] == pytest.approx(106.0)
+    frame = meta["frames"][0]
+    depth = np.asarray(Image.open(out / frame["depth"]))
+    assert depth.dtype == np.uint16 and depth.shape == (120, 212)
+    assert np.asarray(Image.open(out / frame["color"])).shape == (120, 212, 3)
+    pose = np.array(frame["row_from_camera"])
+    # the optical axis (camera z) looks along +y, image down (camera y) is world -z
+    np.testing.assert_allclose(pose[:3, 2], [0, 1, 0], atol=1e-9)
+    np.testing.assert_allclose(pose[:3, 1], [0, 0, -1], atol=1e-9)
+    # a pixel's depth back-projected by the documented intrinsics lands in the cloud's frame
+    v, u = np.argwhere(depth > 0)[len(np.argwhere(depth > 0)) // 2]
+    z = depth[v, u] / 1000.0
+    p_cam = np.array([(u - cam["cx"]) * z / cam["fx"], (v - cam["cy"]) * z / cam["fy"], z, 1.0])
+    p_row = pose @ p_cam
+    assert -2.0 < p_row[0] < 5.0 and 0.0 < p_row[1] < 6.0
+    assert load_row(out / "truth.yaml").canopy_y == meta["truth"]["canopy_y"]
+    assert read_cloud(out).shape[0] == meta["cloud"]["points"]
+
+
+def test_detect_on_the_render_finds_the_row_scanned(scan_dir, capsys):
+    out = scan_dir / "det.yaml"
+    code = main(
+        ["detect", str(scan_dir / "scan"), "--out", str(out), "--figure", str(scan_dir / "d.png")]
+    )
+    assert code == 0
+    found = load_row(out)
+    assert len(found.segments) == 2
+    for a, b in zip(ROW.segments, found.segments, strict=True):
+        assert abs(a.start - b.start) <= 0.05 and abs(a.end - b.end) <= 0.05
+    xs = np.concatenate([np.linspace(s.start + 0.02, s.end - 0.02, 200) for s in ROW.segments])
+    err = np.concatenate(
+        [np.subtract(*pair) for pair in zip(found.band(xs), ROW.band(xs), strict=True)]
+    )
+    assert np.sqrt(np.mean(err**2)) <= 0.03  # low resolution (212 x 120 px)
+    assert abs(found.canopy_y - 0.86) < 0.03
+    assert (scan_dir / "det.canopy.csv").read_text().startswith("x,density,depth\n")
+    assert (scan_dir / "d.png").stat().st_size > 10_000
+    assert out.read_text().startswith("# vinespray row file: detected")
+
+
+def test_detect_cli_bad_input(tmp_path, capsys):
+    (tmp_path / "e.xyz").write_text("# empty\n")
+    assert main(["detect", str(tmp_path / "e.xyz"), "--out", str(tmp_path / "r.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "no points" in err and err.count("\n") == 1
+    assert not (tmp_path / "r.yaml").exists()
