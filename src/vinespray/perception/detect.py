@@ -239,7 +239,7 @@ def fit_ground_cells(cells: GroundCells, config: DetectConfig) -> Ground:
     for limit in (0.4, 0.2, 0.12, 0.08, 0.06):
         if use.sum() < 3:
             break
-        coef = np.linalg.lstsq(a[use], low[use], rcond=None)[0]
+        coef = np.asarray(np.linalg.lstsq(a[use], low[use], rcond=None)[0], dtype=np.float64)
         res = low - a @ coef
         use = (res < limit) & (res > -0.3)
     plane = (float(coef[0]), float(coef[1]), float(coef[2]))
@@ -269,7 +269,8 @@ def _residual(
     values = np.array([np.median(r[bins == k]) for k in knots])
     if values.size >= 3:
         values = ndimage.median_filter(values, size=3, mode="nearest")
-    return Ground(ground.plane, (knots + 0.5) * cell, values)
+    x_knots = (knots.astype(np.float64) + 0.5) * cell
+    return Ground(ground.plane, x_knots, np.asarray(values, dtype=np.float64))
 
 
 def refine_ground(
@@ -447,7 +448,7 @@ def _fit_knots(x: FloatArray, v: FloatArray, knots: FloatArray) -> FloatArray:
     rows = np.arange(x.size)
     basis[rows, idx] = 1.0 - t
     basis[rows, idx + 1] = t
-    return np.linalg.lstsq(basis, v, rcond=None)[0]
+    return np.asarray(np.linalg.lstsq(basis, v, rcond=None)[0], dtype=np.float64)
 
 
 def _profile(
@@ -536,8 +537,8 @@ def detect_row(
         raise DetectionError(
             f"the scan lines are {spacing:.3f} m apart: too far for min_gap = {cfg.min_gap} m"
         )
-    nx = int(math.floor(float(rx.max()) / step)) + 1
-    nz = int(math.ceil((cfg.max_height - cfg.weed_height) / step)) + 1
+    nx = math.floor(float(rx.max()) / step) + 1
+    nz = math.ceil((cfg.max_height - cfg.weed_height) / step) + 1
     ix = np.floor(rx / step).astype(np.intp)
     iz = np.floor((rh - cfg.weed_height) / step).astype(np.intp)
     flat = ix * nz + iz
@@ -565,7 +566,7 @@ def detect_row(
         else:
             merged.append([a, b])
     segments = []
-    col_x = (np.arange(nx) + 0.5) * step
+    col_x = (np.arange(nx, dtype=np.float64) + 0.5) * step
     for a, b in merged:
         sel = (fix >= a) & (fix < b)
         start, end = float(fx[sel].min()), float(fx[sel].max())
@@ -592,7 +593,7 @@ def detect_row(
     # per-slice extras
     x_end = float(pts[:, 0].max())
     n_slices = max(1, math.ceil(x_end / cfg.slice_width))
-    xs = (np.arange(n_slices) + 0.5) * cfg.slice_width
+    xs = (np.arange(n_slices, dtype=np.float64) + 0.5) * cfg.slice_width
     density = np.zeros(n_slices)
     depth = np.zeros(n_slices)
     near = np.full(n_slices, np.nan)

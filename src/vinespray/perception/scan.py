@@ -178,11 +178,11 @@ def _offscreen_gl() -> None:
     if wanted == "egl":
         from mujoco.egl import GLContext
     elif wanted == "osmesa":
-        from mujoco.osmesa import GLContext  # type: ignore[no-redef]
+        from mujoco.osmesa import GLContext
     else:
         return
-    gl_context.GLContext = GLContext  # type: ignore[attr-defined]
-    gl_context._MUJOCO_GL = wanted  # type: ignore[attr-defined]
+    gl_context.GLContext = GLContext
+    gl_context._MUJOCO_GL = wanted
 
 
 def scan_frames(

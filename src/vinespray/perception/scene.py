@@ -132,11 +132,11 @@ def leaf_positions(
         n_holes = rng.poisson(cfg.holes_per_m * seg.length)
         for _ in range(n_holes):
             hx = rng.uniform(seg.start, seg.end)
-            lo, up = float(seg.lower_at(hx)), float(seg.upper_at(hx))
+            h_lo, h_up = float(seg.lower_at(hx)), float(seg.upper_at(hx))
             radius = rng.uniform(0.04, 0.09)
-            if up - lo < 2 * radius + 0.25 or not seg.start + 0.2 < hx < seg.end - 0.2:
+            if h_up - h_lo < 2 * radius + 0.25 or not seg.start + 0.2 < hx < seg.end - 0.2:
                 continue
-            holes.append((hx, rng.uniform(lo + radius + 0.12, up - radius - 0.12), radius))
+            holes.append((hx, rng.uniform(h_lo + radius + 0.12, h_up - radius - 0.12), radius))
         for layer in range(cfg.layers):
             spacing = cfg.leaf_spacing * (1.0 + 0.35 * layer)
             xs = np.arange(seg.start + half, seg.end - half + 1e-9, spacing)

@@ -297,9 +297,9 @@ def _parse_csv(text: str, source: str) -> Row:
                     raise RowError(f"{at}: canopy_y given twice (first on line {canopy_line})")
                 canopy_line = number
                 value = _csv_number(body[len(_CANOPY_DIRECTIVE) :].strip(), f"{at}: canopy_y")
-                problem = canopy_y_problem(value)
-                if problem is not None:
-                    raise RowError(f"{at}: canopy_y = {problem}")
+                bad = canopy_y_problem(value)
+                if bad is not None:
+                    raise RowError(f"{at}: canopy_y = {bad}")
                 canopy_y = value
             continue
         cells = [c.strip() for c in line.split(",")]
