@@ -99,3 +99,33 @@ def test_detect_cli_bad_input(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "no points" in err and err.count("\n") == 1
     assert not (tmp_path / "r.yaml").exists()
+
+
+def test_scan_bags_hold_images_camera_info_tf_and_the_cloud(tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    from vinespray.perception.scan import ScanConfig, write_scan
+
+    tiny = Row(segments=(make_segment([0.2, 0.8], [0.5, 0.5], [1.0, 1.1]),))
+    cfg = ScanConfig(width=64, height=36, frame_spacing=0.8)
+    meta = write_scan(tiny, tmp_path / "s", cfg, bag=True)
+    assert meta["bags"] == ["scan.bag", "scan.mcap"]
+    n_frames = len(meta["frames"])
+    for name in ("scan.bag", "scan.mcap"):
+        path = tmp_path / "s" / name
+        with AnyReader([path] if name.endswith(".bag") else [path]) as reader:
+            counts = {c.topic: c.msgcount for c in reader.connections}
+            assert counts["/scan/cloud"] == 1
+            assert counts["/camera/depth0/depth/image_raw"] == n_frames // 2
+            assert counts["/camera/depth1/camera_info"] == n_frames // 2
+            assert counts["/tf"] == n_frames
+            conn = next(
+                c for c in reader.connections if c.topic == "/camera/depth0/depth/image_raw"
+            )
+            _, _, raw = next(reader.messages(connections=[conn]))
+            img = reader.deserialize(raw, conn.msgtype)
+            assert (img.height, img.width, img.encoding) == (36, 64, "16UC1")
+            conn = next(c for c in reader.connections if c.topic == "/scan/cloud")
+            _, _, raw = next(reader.messages(connections=[conn]))
+            cloud = reader.deserialize(raw, conn.msgtype)
+            assert cloud.width == meta["cloud"]["points"] and cloud.point_step == 12

@@ -32,6 +32,11 @@ def register(sub: Any) -> None:
     p.add_argument("--frame-spacing", type=_positive, default=0.4, help="travel between frames [m]")
     p.add_argument("--seed", type=int, default=0, help="scene and noise seed")
     p.add_argument("--no-next-row", action="store_true", help="no next row behind")
+    p.add_argument(
+        "--bag",
+        action="store_true",
+        help="also write the scan as a ROS 1 bag and MCAP (scan.bag, scan.mcap)",
+    )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_scan)
 
@@ -75,7 +80,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
     )
     progress = Progress(f"scanning {row.name or args.row}", enabled=not args.quiet)
     try:
-        meta = write_scan(row, out, cfg, source=str(args.row), progress=progress)
+        meta = write_scan(row, out, cfg, source=str(args.row), bag=args.bag, progress=progress)
     finally:
         progress.close()
     print(

@@ -16,7 +16,8 @@ The scan folder (documented in docs/scan.md): ``scan.json`` (intrinsics, noise, 
 their row-from-camera 4x4 poses), ``depth/NNNN_CAM.png`` (16-bit, millimetres, 0 = no data),
 ``color/NNNN_CAM.png`` (8-bit RGB), ``cloud.ply`` (every frame's points in the row frame,
 thinned to one point per ``voxel`` cube), ``truth.yaml`` (the row scanned, with its
-``canopy_y``). (ROS bag / MCAP output is not written yet.)
+``canopy_y``), and with ``bag=True`` ``scan.bag`` (ROS 1) and ``scan.mcap``
+(:mod:`vinespray.perception.bag`).
 """
 
 from __future__ import annotations
@@ -294,6 +295,7 @@ def write_scan(
     cfg: ScanConfig | None = None,
     *,
     source: str = "",
+    bag: bool = False,
     progress: Callable[[float], None] | None = None,
 ) -> dict[str, Any]:
     """Scan ``row`` and write the scan folder ``out`` (replaced as a whole when complete);
@@ -351,6 +353,11 @@ def write_scan(
             "cloud": {"file": "cloud.ply", "points": int(cloud.shape[0]), "voxel_m": cfg.voxel},
             "truth": {"file": "truth.yaml", "canopy_y": truth.canopy_y},
         }
+        if bag:
+            from vinespray.perception.bag import write_scan_bags
+
+            bags = write_scan_bags(frames, cloud, cfg.intrinsics(), tmp)
+            meta["bags"] = [p.name for p in bags]
         with (tmp / "scan.json").open("w", encoding="utf-8") as fh:
             json.dump(meta, fh, indent=1)
             fh.write("\n")
