@@ -113,7 +113,7 @@ def test_scan_bags_hold_images_camera_info_tf_and_the_cloud(tmp_path):
     n_frames = len(meta["frames"])
     for name in ("scan.bag", "scan.mcap"):
         path = tmp_path / "s" / name
-        with AnyReader([path] if name.endswith(".bag") else [path]) as reader:
+        with AnyReader([path]) as reader:
             counts = {c.topic: c.msgcount for c in reader.connections}
             assert counts["/scan/cloud"] == 1
             assert counts["/camera/depth0/depth/image_raw"] == n_frames // 2

@@ -8,7 +8,7 @@ Topics (each camera ``depthK`` of the scan):
 | ``/camera/depthK/color/image_raw`` | ``sensor_msgs/Image`` | ``rgb8`` |
 | ``/camera/depthK/camera_info`` | ``sensor_msgs/CameraInfo`` | pinhole, no distortion |
 | ``/tf`` | ``tf2_msgs/TFMessage`` | ``row`` -> ``depthK_optical`` (the frame's pose) |
-| ``/scan/cloud`` | ``sensor_msgs/PointCloud2`` | the fused cloud in ``row`` (x, y, z float32), once |
+| ``/scan/cloud`` | ``sensor_msgs/PointCloud2`` | the fused cloud in ``row``, x y z float32 |
 
 Frame k is stamped ``start_time + k`` seconds. The message building and file writing reuse
 :mod:`vinespray.report.bag` (read-only).

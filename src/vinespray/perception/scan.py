@@ -161,8 +161,11 @@ def voxel_thin(points: FloatArray, voxel: float) -> FloatArray:
     """``points`` (n, 3) with one point (the first) per cube of side ``voxel`` [m]."""
     if voxel <= 0 or points.shape[0] == 0:
         return points
-    key = np.floor(points / voxel).astype(np.int64)
-    _, first = np.unique(key, axis=0, return_index=True)
+    cube = np.floor(points / voxel).astype(np.int64)
+    cube -= cube.min(axis=0)
+    span = cube.max(axis=0) + 1
+    key = (cube[:, 0] * span[1] + cube[:, 1]) * span[2] + cube[:, 2]
+    _, first = np.unique(key, return_index=True)
     return points[np.sort(first)]
 
 
@@ -274,8 +277,9 @@ def scan_frames(
 
 
 def fused_cloud(frames: list[Frame], cfg: ScanConfig) -> FloatArray:
-    """(n, 3) row-frame points of every frame, thinned to one per voxel."""
-    parts = [back_project(f.depth, cfg, f.row_from_camera) for f in frames]
+    """(n, 3) row-frame points of every frame, thinned to one per voxel (each frame first, to
+    keep the memory down, then all together)."""
+    parts = [voxel_thin(back_project(f.depth, cfg, f.row_from_camera), cfg.voxel) for f in frames]
     pts = np.concatenate(parts) if parts else np.empty((0, 3))
     return voxel_thin(pts, cfg.voxel)
 
