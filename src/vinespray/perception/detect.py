@@ -18,11 +18,11 @@ vehicle's path toward the canopy, z up). The steps, each with the setting that d
    to the cloud's density). A morphological closing (``close_size``) joins leaves across small
    holes and sparse sampling; an opening with a ``open_width`` x ``open_height`` rectangle then
    removes what is narrower along the row (trunks, posts) or thinner in height, and isolated
-   outliers. Wires are taken out before: heights at which the grid is occupied along much more
-   of the row than just above and below (``wire_thickness``).
+   outliers. Wires are taken out before: in each column, runs of cells at most
+   ``wire_thickness`` tall with empty cells above and below them.
 4. **Segments and boundaries.** Columns of the grid holding foliage form segments, split where
    there is no foliage over at least ``min_gap`` [m] and dropped when shorter than
-   ``min_length``. Per column the lowest and highest point of the foliage are the boundaries;
+   ``min_length`` (pieces with less than ``min_area`` of foliage are dropped first). Per column the lowest and highest point of the foliage are the boundaries;
    a running median (``smooth``) takes off single leaves, and the profiles are simplified to
    breakpoints where they bend (Douglas-Peucker with ``tolerance``), their heights fitted by
    least squares.
@@ -71,6 +71,7 @@ class DetectConfig:
 
     min_gap: float = DEFAULT_MIN_GAP  # foliage gaps at least this long split segments
     min_length: float = 0.2  # shorter stretches of foliage are dropped
+    min_area: float = 0.02  # [m^2] so are pieces of foliage smaller than this (side view)
     path_clearance: float = 0.3  # points nearer the path than this are the vehicle's own
     weed_height: float = 0.25  # lower points are ground, grass and weeds
     max_height: float = 2.5  # higher points are ignored
@@ -90,6 +91,7 @@ class DetectConfig:
         for name in (
             "min_gap",
             "min_length",
+            "min_area",
             "weed_height",
             "max_height",
             "max_depth",
@@ -334,46 +336,43 @@ def _grid_step(x: FloatArray, h: FloatArray) -> tuple[float, float]:
     return step, spacing
 
 
-def _wire_rows(raw: BoolArray, *, thickness: int) -> BoolArray:
-    """(nz,) the height rows of the (nx, nz) occupancy grid that hold wires: rows occupied along
-    much more of the row than the rows a little above and below them (foliage fills heights
-    smoothly; a wire is a thin line along the whole row, in the gaps too)."""
-    occ = raw.mean(axis=0)
-    window = 4 * thickness + 3
-    around = ndimage.median_filter(occ, size=window, mode="nearest")
-    spike = occ - around > 0.25
-    # the wire's own thickness, and one row either side
-    return ndimage.binary_dilation(spike, iterations=1)
-
-
-def _without_wires(raw: BoolArray, *, thickness: int) -> BoolArray:
-    """``raw`` with the wire rows (:func:`_wire_rows`) emptied, except where foliage crosses
-    them: a wire row's cell stays occupied when the cells just below and above the wire are."""
-    wires = _wire_rows(raw, thickness=thickness)
-    out = raw.copy()
-    for sl in ndimage.find_objects(ndimage.label(wires)[0]):
-        a, b = sl[0].start, sl[0].stop
-        below = raw[:, a - 1] if a > 0 else np.zeros(raw.shape[0], dtype=bool)
-        above = raw[:, b] if b < raw.shape[1] else np.zeros(raw.shape[0], dtype=bool)
-        out[:, a:b] = (below & above)[:, None]
-    return out
+def _without_wires(raw: BoolArray, *, thickness: int, gap: int = 2) -> BoolArray:
+    """``raw`` (nx, nz) without the thin lines: in each column, runs of occupied cells at most
+    ``thickness`` cells tall with at least ``gap`` empty cells above and below them (wires
+    crossing gaps or the sky, wherever they sag; isolated returns). Foliage is thick, and a wire
+    in front of it is part of a thick run and stays (the foliage covers it anyway)."""
+    vertical = np.zeros((3, 3), dtype=bool)
+    vertical[1, :] = True  # neighbours along z only
+    grown = ndimage.binary_dilation(raw, structure=np.ones((1, 2 * gap + 1), dtype=bool))
+    labels, _ = ndimage.label(grown, structure=vertical)
+    sizes = np.bincount(labels.ravel())
+    thin = (sizes[labels] <= thickness + 2 * gap) & (labels > 0)
+    return raw & ~thin
 
 
 def _rect(nx: int, nz: int) -> BoolArray:
     return np.ones((max(nx, 1), max(nz, 1)), dtype=bool)
 
 
-def _fill_small_holes(mask: BoolArray, max_x: int, max_z: int) -> BoolArray:
+def _fill_small_holes(
+    mask: BoolArray, solid: BoolArray, max_x: int, max_z: int
+) -> BoolArray:
     """``mask`` with its holes (empty regions enclosed by it) filled where they span less than
-    ``max_x`` cells along x and ``max_z`` in height: holes in the foliage, not the gaps between
-    vines that wires and posts enclose."""
+    ``max_x`` cells along x and ``max_z`` in height and at least half of the cells around them
+    are ``solid`` (foliage that survives the opening): holes in the foliage, not the spaces
+    that posts and wires enclose beside a vine."""
     holes, n = ndimage.label(ndimage.binary_fill_holes(mask) & ~mask)
     if n == 0:
         return mask
     out = mask.copy()
     for i, sl in enumerate(ndimage.find_objects(holes), start=1):
-        if sl[0].stop - sl[0].start < max_x and sl[1].stop - sl[1].start < max_z:
-            out[sl] |= holes[sl] == i
+        if sl[0].stop - sl[0].start >= max_x or sl[1].stop - sl[1].start >= max_z:
+            continue
+        box = tuple(slice(max(s.start - 1, 0), s.stop + 1) for s in sl)
+        hole = holes[box] == i
+        ring = ndimage.binary_dilation(hole) & ~hole
+        if solid[box][ring].mean() >= 0.5:
+            out[box] |= hole
     return out
 
 
@@ -384,7 +383,8 @@ def _foliage_mask(
     pad = max(close.shape + opening.shape)
     padded = np.pad(raw, pad)
     closed = ndimage.binary_closing(padded, structure=close)
-    filled = _fill_small_holes(closed, *max_hole)
+    solid = ndimage.binary_opening(closed, structure=opening)
+    filled = _fill_small_holes(closed, solid, *max_hole)
     opened = ndimage.binary_opening(filled, structure=opening)
     return opened[pad:-pad, pad:-pad]
 
@@ -558,7 +558,10 @@ def detect_row(
     has = np.isfinite(col_lo)
 
     # segments: runs of foliage columns, joined across gaps shorter than min_gap
-    runs = _runs(has)
+    # runs with less foliage than min_area are remnants of clutter (a post with a wire stub),
+    # not vines: they neither make a segment nor stretch one across a short gap
+    col_area = mask.sum(axis=1) * step * step
+    runs = [(a, b) for a, b in _runs(has) if col_area[a:b].sum() >= cfg.min_area]
     merged: list[list[int]] = []
     for a, b in runs:
         if merged and (a - merged[-1][1]) * step < cfg.min_gap:
