@@ -68,7 +68,7 @@ SHORT = Row(
         Clutter(noise=0.006),
         Clutter(outliers=0.01),
         Clutter(missing=0.03),
-        Clutter(posts=1.3),
+        Clutter(posts=1.1),  # posts in the gap, inside the vines and 0.2 m from an end
         Clutter(trunks=True, wires=(0.5, 0.8, 1.1, 1.3)),
     ],
     ids=[

@@ -18,7 +18,8 @@ vehicle's path toward the canopy, z up). The steps, each with the setting that d
    to the cloud's density). A morphological closing (``close_size``) joins leaves across small
    holes and sparse sampling; an opening with a ``open_width`` x ``open_height`` rectangle then
    removes what is narrower along the row (trunks, posts) or thinner in height, and isolated
-   outliers. Wires are taken out before: in each column, runs of cells at most
+   outliers; then what stands on the ground narrower than ``stem_width`` (trunks and posts
+   side by side under the foliage). Wires are taken out before: in each column, runs of cells at most
    ``wire_thickness`` tall with empty cells above and below them.
 4. **Segments and boundaries.** Columns of the grid holding foliage form segments, split where
    there is no foliage over at least ``min_gap`` [m] and dropped when shorter than
@@ -81,6 +82,7 @@ class DetectConfig:
     open_width: float = 0.16  # opening: narrower structures along x are not foliage
     open_height: float = 0.10  # opening: thinner structures in height are not foliage
     wire_thickness: float = 0.02  # wires: lines at most this thick, all along the row
+    stem_width: float = 0.35  # narrower things standing on the ground are trunks and posts
     max_hole: float = 0.5  # holes in the foliage up to this tall (and shorter than min_gap)
     extreme_rank: int = 3  # a column's boundary is its rank-th lowest / highest point
     smooth: float = 0.07  # running median of the column boundaries over this length
@@ -100,6 +102,7 @@ class DetectConfig:
             "open_width",
             "open_height",
             "max_hole",
+            "stem_width",
             "wire_thickness",
             "smooth",
             "tolerance",
@@ -354,9 +357,7 @@ def _rect(nx: int, nz: int) -> BoolArray:
     return np.ones((max(nx, 1), max(nz, 1)), dtype=bool)
 
 
-def _fill_small_holes(
-    mask: BoolArray, solid: BoolArray, max_x: int, max_z: int
-) -> BoolArray:
+def _fill_small_holes(mask: BoolArray, solid: BoolArray, max_x: int, max_z: int) -> BoolArray:
     """``mask`` with its holes (empty regions enclosed by it) filled where they span less than
     ``max_x`` cells along x and ``max_z`` in height and at least half of the cells around them
     are ``solid`` (foliage that survives the opening): holes in the foliage, not the spaces
@@ -376,8 +377,28 @@ def _fill_small_holes(
     return out
 
 
+def _without_stems(mask: BoolArray, *, width: int) -> BoolArray:
+    """``mask`` (nx, nz) without what stands on the ground narrower than ``width`` cells along
+    x: trunks and posts under the foliage, even where two of them side by side survive the
+    opening. Cells in horizontal runs narrower than ``width``, connected through such cells
+    to the grid's bottom row, go."""
+    along_x = np.zeros((3, 3), dtype=bool)
+    along_x[:, 1] = True
+    runs, _ = ndimage.label(mask, structure=along_x)
+    narrow = mask & (np.bincount(runs.ravel())[runs] < width)
+    stems, _ = ndimage.label(narrow)
+    grounded = np.unique(stems[:, 0])
+    grounded = grounded[grounded > 0]
+    return mask & ~np.isin(stems, grounded)
+
+
 def _foliage_mask(
-    raw: BoolArray, close: BoolArray, opening: BoolArray, *, max_hole: tuple[int, int]
+    raw: BoolArray,
+    close: BoolArray,
+    opening: BoolArray,
+    *,
+    max_hole: tuple[int, int],
+    stem_width: int,
 ) -> BoolArray:
     """Closing, hole filling and opening of the occupancy grid (step 3)."""
     pad = max(close.shape + opening.shape)
@@ -386,7 +407,7 @@ def _foliage_mask(
     solid = ndimage.binary_opening(closed, structure=opening)
     filled = _fill_small_holes(closed, solid, *max_hole)
     opened = ndimage.binary_opening(filled, structure=opening)
-    return opened[pad:-pad, pad:-pad]
+    return _without_stems(opened[pad:-pad, pad:-pad], width=stem_width)
 
 
 def _column_extremes(
@@ -549,6 +570,7 @@ def detect_row(
         _rect(math.ceil(close_x / step), math.ceil(cfg.close_size / step)),
         _rect(math.ceil(max(cfg.open_width, close_x) / step), math.ceil(cfg.open_height / step)),
         max_hole=(int(cfg.min_gap / step), int(cfg.max_hole / step)),
+        stem_width=math.ceil(cfg.stem_width / step),
     )
     kept = mask.reshape(-1)[flat]
     fx, fh, fy = rx[kept], rh[kept], ry[kept]

@@ -65,7 +65,7 @@ class ScanConfig:
     edge_jump: float = 0.05  # a neighbour this much farther (relative) makes an edge
     edge_dropout: float = 0.6  # chance of no data at an edge pixel
     dropout: float = 0.005  # chance of no data anywhere
-    voxel: float = 0.005  # cloud.ply keeps one point per voxel of this side
+    voxel: float = 0.02  # cloud.ply keeps one point per voxel of this side (~1 M points per 15 m)
     seed: int = 0
     scene: SceneConfig = field(default_factory=SceneConfig)
 
