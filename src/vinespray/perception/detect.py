@@ -15,18 +15,21 @@ vehicle's path toward the canopy, z up). The steps, each with the setting that d
    points is this row (the next row, 1.8-3 m behind, is a later cluster), at most ``max_depth``
    thick.
 3. **Foliage, not the trellis.** The row's points fill an occupancy grid in (x, h) (cells sized
-   to the cloud's density). A morphological closing (``close_size``) joins leaves across small
-   holes and sparse sampling; an opening with a ``open_width`` x ``open_height`` rectangle then
-   removes what is narrower along the row (trunks, posts) or thinner in height, and isolated
-   outliers; then what stands on the ground narrower than ``stem_width`` (trunks and posts
-   side by side under the foliage). Wires are taken out before: in each column, runs of cells at most
-   ``wire_thickness`` tall with empty cells above and below them.
+   to the cloud's density). Wires go first: in each column, runs of cells at most
+   ``wire_thickness`` tall with empty cells above and below them (wherever the wire sags). A
+   morphological closing (``close_size``) joins leaves across small holes and sparse sampling;
+   holes enclosed by solid foliage are filled (up to ``max_hole`` tall, shorter than
+   ``min_gap``); an opening with a ``open_width`` x ``open_height`` rectangle removes what is
+   narrower along the row (trunks, posts) or thinner in height, and isolated outliers; and
+   what stands on the ground narrower than ``stem_width`` goes too (a trunk and a post side by
+   side under the foliage).
 4. **Segments and boundaries.** Columns of the grid holding foliage form segments, split where
    there is no foliage over at least ``min_gap`` [m] and dropped when shorter than
-   ``min_length`` (pieces with less than ``min_area`` of foliage are dropped first). Per column the lowest and highest point of the foliage are the boundaries;
-   a running median (``smooth``) takes off single leaves, and the profiles are simplified to
-   breakpoints where they bend (Douglas-Peucker with ``tolerance``), their heights fitted by
-   least squares.
+   ``min_length`` (pieces with less than ``min_area`` of foliage are dropped first). Per column,
+   the ``extreme_rank``-th lowest and highest foliage points are the boundaries (columns with
+   few points, at a segment's ragged ends, are left out); a running median (``smooth``) takes
+   off single leaves, and the profiles are simplified to breakpoints where they bend
+   (Douglas-Peucker with ``tolerance``), their heights fitted by least squares.
 
 Per slice of ``slice_width`` along the row the detection also reports the foliage ``density``
 (the share of grid cells between the boundaries that returned points: 1 is dense, lower has
