@@ -26,7 +26,7 @@ import json
 import logging
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -112,18 +112,18 @@ class ScanConfig:
 
 @dataclass(frozen=True, eq=False)
 class Frame:
-    """One camera frame: depth (H, W) [m] (0 = no data), colour (H, W, 3) uint8 and the
+    """One camera frame: depth (H, W) float32 [m] (0 = no data), colour (H, W, 3) uint8 and the
     (4, 4) row-from-camera pose (OpenCV camera axes)."""
 
     index: int
     camera: str
     x_vehicle: float
-    depth: FloatArray
+    depth: NDArray[np.float32]
     color: NDArray[np.uint8]
     row_from_camera: FloatArray
 
 
-def _noisy(depth: FloatArray, cfg: ScanConfig, rng: np.random.Generator) -> FloatArray:
+def _noisy(depth: FloatArray, cfg: ScanConfig, rng: np.random.Generator) -> NDArray[np.float32]:
     """The noise model of the module docstring applied to a true depth image (H, W) [m]."""
     d = depth.copy()
     valid = (d >= cfg.min_depth) & (d <= cfg.max_depth)
@@ -143,13 +143,15 @@ def _noisy(depth: FloatArray, cfg: ScanConfig, rng: np.random.Generator) -> Floa
     )
     d = d + rng.normal(size=d.shape) * cfg.noise_1m * d * d
     d[~valid | drop] = 0.0
-    return np.round(d * 1000.0) / 1000.0  # millimetres, as the PNG stores them
+    return (np.round(d * 1000.0) / 1000.0).astype(np.float32)  # millimetres, as in the PNG
 
 
-def back_project(depth: FloatArray, cfg: ScanConfig, row_from_camera: FloatArray) -> FloatArray:
+def back_project(
+    depth: NDArray[np.floating[Any]], cfg: ScanConfig, row_from_camera: FloatArray
+) -> FloatArray:
     """(m, 3) row-frame points of the pixels of ``depth`` (H, W) [m] that hold data."""
     v, u = np.nonzero(depth > 0)
-    z = depth[v, u]
+    z = depth[v, u].astype(np.float64)
     intr = cfg.intrinsics()
     x = (u - intr["cx"]) * z / intr["fx"]
     y = (v - intr["cy"]) * z / intr["fy"]
@@ -189,10 +191,23 @@ def _offscreen_gl() -> None:
     gl_context._MUJOCO_GL = wanted
 
 
+def truth_row(row: Row, cfg: ScanConfig) -> Row:
+    """``row`` as the scene holds it: with the scene's canopy distance."""
+    return Row(segments=row.segments, name=row.name, canopy_y=cfg.scene.canopy_y)
+
+
 def scan_frames(
     row: Row, cfg: ScanConfig | None = None, *, progress: Callable[[float], None] | None = None
 ) -> tuple[list[Frame], Row]:
     """Render the scan of ``row``; returns the frames and the true row (with its canopy_y)."""
+    cfg = cfg or ScanConfig()
+    return list(iter_frames(row, cfg, progress=progress)), truth_row(row, cfg)
+
+
+def iter_frames(
+    row: Row, cfg: ScanConfig, *, progress: Callable[[float], None] | None = None
+) -> Iterator[Frame]:
+    """Render the scan of ``row`` frame by frame (a long row's frames need not all be kept)."""
     _offscreen_gl()
     import mujoco
 
@@ -241,7 +256,6 @@ def scan_frames(
         renderer.scene.flags[flag] = False
     base = model.joint("base_x").qposadr[0]
     xs = np.arange(row.start - cfg.lead, row.end + cfg.lead + 1e-9, cfg.frame_spacing)
-    frames: list[Frame] = []
     try:
         for k, xv in enumerate(xs):
             data.qpos[:] = model.key("spray").qpos if model.nkey else 0.0
@@ -258,7 +272,7 @@ def scan_frames(
                 pose = np.eye(4)
                 pose[:3, :3] = data.cam_xmat[cam_id].reshape(3, 3) @ CV_FROM_MJ
                 pose[:3, 3] = data.cam_xpos[cam_id]
-                frames.append(
+                yield (
                     Frame(
                         index=k,
                         camera=name,
@@ -272,8 +286,6 @@ def scan_frames(
                 progress((k + 1) / len(xs))
     finally:
         renderer.close()
-    truth = Row(segments=row.segments, name=row.name, canopy_y=cfg.scene.canopy_y)
-    return frames, truth
 
 
 def fused_cloud(frames: list[Frame], cfg: ScanConfig) -> FloatArray:
@@ -309,17 +321,21 @@ def write_scan(
     from vinespray.row.io import save_row
 
     cfg = cfg or ScanConfig()
-    frames, truth = scan_frames(row, cfg, progress=progress)
-    cloud = fused_cloud(frames, cfg)
+    truth = truth_row(row, cfg)
+    kept: list[Frame] = []  # only for the bags
+    parts: list[FloatArray] = []
     with atomic_directory(out) as tmp:
         (tmp / "depth").mkdir()
         (tmp / "color").mkdir()
         entries = []
-        for f in frames:
+        for f in iter_frames(row, cfg, progress=progress):
             stem = f"{f.index:04d}_{f.camera}"
             depth_mm = np.clip(np.round(f.depth * 1000.0), 0, 65535).astype(np.uint16)
             _png(tmp / "depth" / f"{stem}.png", depth_mm)
             _png(tmp / "color" / f"{stem}.png", f.color)
+            parts.append(voxel_thin(back_project(f.depth, cfg, f.row_from_camera), cfg.voxel))
+            if bag:
+                kept.append(f)
             entries.append(
                 {
                     "index": f.index,
@@ -331,6 +347,7 @@ def write_scan(
                     "row_from_camera": f.row_from_camera.tolist(),
                 }
             )
+        cloud = voxel_thin(np.concatenate(parts), cfg.voxel) if parts else np.empty((0, 3))
         write_ply(tmp / "cloud.ply", cloud)
         save_row(
             truth,
@@ -360,7 +377,7 @@ def write_scan(
         if bag:
             from vinespray.perception.bag import write_scan_bags
 
-            bags = write_scan_bags(frames, cloud, cfg.intrinsics(), tmp)
+            bags = write_scan_bags(kept, cloud, cfg.intrinsics(), tmp)
             meta["bags"] = [p.name for p in bags]
         with (tmp / "scan.json").open("w", encoding="utf-8") as fh:
             json.dump(meta, fh, indent=1)
