@@ -155,3 +155,28 @@ def test_the_real_lidar_scan():
     assert np.all((seg.upper >= 1.05) & (seg.upper <= 1.85)), seg.upper
     # the ground, trunk returns and the tractor's points (y near 0) are not foliage
     assert 0.45 <= det.y_window[0] and det.canopy_y > 0.5
+
+
+def test_cli_detect_with_a_transform_and_csv_output(tmp_path, capsys):
+    from vinespray.cli import main
+    from vinespray.perception.cloud import write_ply
+
+    pts_row = synthetic_cloud(SHORT, Clutter(), seed=5)
+    # a sensor frame: turned 90 deg about z and shifted; row_from_sensor maps it back
+    row_from_sensor = np.eye(4)
+    row_from_sensor[:3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    row_from_sensor[:3, 3] = [0.4, -0.2, 1.1]
+    r, t = row_from_sensor[:3, :3], row_from_sensor[:3, 3]
+    write_ply(tmp_path / "sensor.ply", (pts_row - t) @ r)
+    (tmp_path / "T.txt").write_text(
+        "# row from sensor\n" + "\n".join(", ".join(map(str, line)) for line in row_from_sensor)
+    )
+    out = tmp_path / "found.csv"
+    args = ["detect", str(tmp_path / "sensor.ply"), "--out", str(out), "--min-gap", "0.3"]
+    assert main([*args, "--transform", str(tmp_path / "T.txt")]) == 0
+    found = load_row(out)
+    assert_matches(SHORT, found, rms=0.025)
+    assert found.canopy_y == pytest.approx(0.86, abs=0.03)
+    assert (tmp_path / "found.canopy.csv").exists()
+    # without the transform the cloud is not a row seen from its path
+    assert main(args) != 0 or len(load_row(out).segments) != len(SHORT.segments)

@@ -238,6 +238,7 @@ def iter_frames(
     data = mujoco.MjData(model)
     option = mujoco.MjvOption()
     option.geomgroup[ROBOT_GROUP] = 0
+    option.sitegroup[:] = 0  # the robot's sites (nozzle, spray frame) are not things to see
     try:
         renderer = mujoco.Renderer(model, cfg.height, cfg.width, max_geom=model.ngeom + 100)
     except Exception as exc:  # no EGL / OSMesa: a set-up problem, said in one line
