@@ -129,3 +129,32 @@ def test_scan_bags_hold_images_camera_info_tf_and_the_cloud(tmp_path):
             _, _, raw = next(reader.messages(connections=[conn]))
             cloud = reader.deserialize(raw, conn.msgtype)
             assert cloud.width == meta["cloud"]["points"] and cloud.point_step == 12
+
+
+@pytest.mark.slow
+def test_spraying_the_detected_row_covers_the_true_one(scan_dir):
+    """End to end: the row detected on the render, sprayed (kinematic plant), judged on the
+    true row and canopy plane (issue 12: coverage >= 98 %, waste <= 15 %)."""
+    import dataclasses
+    import importlib.util
+    from pathlib import Path
+
+    from vinespray.config import RunConfig
+    from vinespray.perception import detect_row
+    from vinespray.sim.loop import simulate
+
+    bench = Path(__file__).resolve().parents[1] / "benchmarks" / "perception_targets.py"
+    spec = importlib.util.spec_from_file_location("perception_targets", bench)
+    assert spec is not None and spec.loader is not None
+    targets = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(targets)
+    det = detect_row(read_cloud(scan_dir / "scan"))
+    config = RunConfig()
+    config = config.replace(
+        sim=dataclasses.replace(config.sim, plant="kinematic"),
+        robot=dataclasses.replace(config.robot, canopy_y=det.canopy_y),
+    )
+    run = simulate(config, det.row)
+    on_true = targets.spray_on(run, ROW, 0.86)
+    assert on_true["coverage"] >= 0.98
+    assert on_true["waste"] <= 0.15
