@@ -23,6 +23,7 @@ import io
 import logging
 import os
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -70,7 +71,8 @@ def parse_xyz(text: str, *, source: str = "<text>") -> FloatArray:
     skipped. Raises :class:`CloudError` naming the first bad line."""
     body = text.replace(",", " ")
     try:
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
             data = np.loadtxt(io.StringIO(body), comments="#", ndmin=2, dtype=float)
         if data.size == 0:
             return np.empty((0, 3))
