@@ -639,14 +639,17 @@ def detect_row(
     with np.errstate(invalid="ignore", divide="ignore"):
         density = np.where(in_seg & (counts > 0), sums / np.maximum(counts, 1), 0.0)
     pt_slice = np.minimum((fx // cfg.slice_width).astype(np.intp), n_slices - 1)
-    order = np.argsort(pt_slice, kind="stable")
+    # 5th and 95th percentile of y per slice (nearest rank), from one sort by (slice, y)
+    y_span = float(np.ptp(fy)) or 1.0
+    order = np.argsort(pt_slice + 0.5 * (fy - fy.min()) / y_span)
+    y_sorted = fy[order]
     bounds = np.searchsorted(pt_slice[order], np.arange(n_slices + 1))
-    for s in np.flatnonzero(in_seg):
-        ys = fy[order[bounds[s] : bounds[s + 1]]]
-        if ys.size >= 5:
-            p5, p95 = np.percentile(ys, (5.0, 95.0))
-            near[s] = p5
-            depth[s] = p95 - p5
+    count = np.diff(bounds)
+    enough = in_seg & (count >= 5)
+    first = bounds[:-1][enough]
+    span = count[enough] - 1
+    near[enough] = y_sorted[first + np.round(0.05 * span).astype(np.intp)]
+    depth[enough] = y_sorted[first + np.round(0.95 * span).astype(np.intp)] - near[enough]
     # slices inside a segment without enough points (between a line scanner's scan lines)
     # take their neighbours' values
     for arr in (density, depth):
