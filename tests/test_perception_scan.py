@@ -158,3 +158,20 @@ def test_spraying_the_detected_row_covers_the_true_one(scan_dir):
     on_true = targets.spray_on(run, ROW, 0.86)
     assert on_true["coverage"] >= 0.98
     assert on_true["waste"] <= 0.15
+
+
+def test_render_on_sloped_bumpy_ground_gives_heights_above_it(tmp_path):
+    from vinespray.perception import detect_row
+    from vinespray.perception.scan import ScanConfig, write_scan
+    from vinespray.perception.scene import SceneConfig
+
+    scene = SceneConfig(slope_x=0.06, slope_y=0.08, bumps=0.04, next_row=0.0)
+    cfg = ScanConfig(width=212, height=120, frame_spacing=0.5, scene=scene)
+    write_scan(ROW, tmp_path / "s", cfg)
+    det = detect_row(read_cloud(tmp_path / "s"))
+    _, b, c = det.ground.plane
+    assert abs(c - 0.08) < 0.02 and abs(b - 0.06) < 0.03  # the slopes, through the bumps
+    assert len(det.row.segments) == 2
+    xs = np.concatenate([np.linspace(s.start + 0.02, s.end - 0.02, 200) for s in ROW.segments])
+    (lo_f, up_f), (lo_t, up_t) = det.row.band(xs), ROW.band(xs)
+    assert np.sqrt(np.mean(np.concatenate((lo_f - lo_t, up_f - up_t)) ** 2)) <= 0.03
