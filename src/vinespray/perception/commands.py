@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from vinespray.errors import VinesprayError
+from vinespray.perception.defaults import DEFAULT_MIN_GAP
 
 
 def _positive(text: str) -> float:
@@ -22,8 +23,6 @@ def _positive(text: str) -> float:
 
 def register(sub: Any) -> None:
     """Add the ``scan`` and ``detect`` sub-commands to the CLI's sub-parsers."""
-    from vinespray.perception.detect import DEFAULT_MIN_GAP
-
     p = sub.add_parser("scan", help="scan a row with a simulated depth camera (MuJoCo)")
     p.add_argument("row", help="row description (.yaml or .csv): the scene's ground truth")
     p.add_argument("--out", required=True, help="scan folder to write (replaced when complete)")

@@ -50,6 +50,7 @@ from scipy import ndimage
 
 from vinespray.errors import VinesprayError
 from vinespray.perception.cloud import check_points
+from vinespray.perception.defaults import DEFAULT_MIN_GAP
 from vinespray.row.model import Row, make_segment
 from vinespray.schema import require
 
@@ -61,8 +62,6 @@ BoolArray = NDArray[np.bool_]
 
 #: [m] the ground's surface is the median of the points up to this far above a square's low
 GROUND_SURFACE = 0.03
-#: [m] the documented default of ``--min-gap``
-DEFAULT_MIN_GAP = 0.3
 
 
 class DetectionError(VinesprayError):
