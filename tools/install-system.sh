@@ -13,6 +13,7 @@ libegl-mesa0
 libgl1-mesa-dri
 libgbm1
 libgles2
+libosmesa6
 "
 
 missing=""

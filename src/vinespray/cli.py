@@ -37,7 +37,7 @@ EXIT_RUN_FAILED = 1  # with --strict: the run went wrong (run_problems)
 #: modules that add their own sub-commands: each has ``register(subparsers)``, which adds its
 #: parsers with ``set_defaults(func=handler)``, ``handler(args) -> exit code``; they import
 #: their heavy dependencies inside the handler, so ``vinespray --help`` stays fast
-FEATURE_COMMANDS: tuple[str, ...] = ("vinespray.web.cli",)
+FEATURE_COMMANDS: tuple[str, ...] = ("vinespray.perception.commands", "vinespray.web.cli")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -98,7 +98,7 @@ def _canopy_from_row(row: Row, config: RunConfig) -> RunConfig:
     row does), warning when the configured one differs."""
     import dataclasses
 
-    canopy_y = getattr(row, "canopy_y", None)
+    canopy_y = row.canopy_y
     if canopy_y is None:
         return config
     configured = config.robot.canopy_y

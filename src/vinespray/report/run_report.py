@@ -30,7 +30,7 @@ def spray_deposit(run: RunLog, *, truth: Row | None = None) -> tuple[Deposit, di
     c = run.columns
     cfg = run.config
     canopy = truth or run.row
-    canopy_y = getattr(canopy, "canopy_y", None)
+    canopy_y = canopy.canopy_y
     dep = deposit(
         c["t"],
         run.best("p_spray"),
