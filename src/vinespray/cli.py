@@ -36,7 +36,7 @@ EXIT_INTERNAL = 1
 #: modules that add their own sub-commands: each has ``register(subparsers)``, which adds its
 #: parsers with ``set_defaults(func=handler)``, ``handler(args) -> exit code``; they import
 #: their heavy dependencies inside the handler, so ``vinespray --help`` stays fast
-FEATURE_COMMANDS: tuple[str, ...] = ()
+FEATURE_COMMANDS: tuple[str, ...] = ("vinespray.mission.commands",)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -1,0 +1,160 @@
+"""Where independent jobs run: in this process, in local worker processes, or on a Ray cluster.
+
+Every executor runs a module-level function ``fn(task) -> dict`` on each task and yields
+``(index, result)`` as the jobs finish, in any order. The function catches its own errors and
+reports them in its result; a job the executor itself lost (a killed worker process, a Ray task
+that failed after its retries) is yielded as ``{"error": ...}``. Whichever executor runs them,
+the jobs compute the same results: they take their seeds from their task, never from the
+process they run in.
+
+Ray (``pip install vinespray[ray]``) is imported only when a Ray executor runs.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any, Protocol, TypeVar
+
+from vinespray.errors import VinesprayError
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+Job = Callable[[T], dict[str, Any]]
+
+#: one BLAS thread per worker (as the CLI sets for itself): small matrices, and as many
+#: workers as cores
+_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+#: modules a local worker process imports before its first job (forkserver preload)
+_PRELOAD = ["vinespray.mission.run_pass", "vinespray.sim.loop", "vinespray.report.run_report"]
+
+
+class ExecutorError(VinesprayError):
+    """An executor cannot start (Ray missing, no cluster at the address, bad worker count)."""
+
+
+def one_line(exc: BaseException) -> str:
+    """``Type: message`` of ``exc`` on one line (the message alone for a VinesprayError)."""
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, VinesprayError) else f"{type(exc).__name__}: {text}"
+
+
+class Executor(Protocol):
+    """Runs jobs; :attr:`description` names it in reports (e.g. ``"2 local processes"``)."""
+
+    description: str
+
+    def run(self, fn: Job[T], tasks: Sequence[T]) -> Iterator[tuple[int, dict[str, Any]]]: ...
+
+
+class SerialExecutor:
+    """Every job in this process, one after the other, in order."""
+
+    description = "this process"
+
+    def run(self, fn: Job[T], tasks: Sequence[T]) -> Iterator[tuple[int, dict[str, Any]]]:
+        for i, task in enumerate(tasks):
+            yield i, fn(task)
+
+
+class ProcessExecutor:
+    """Jobs in ``workers`` local processes (``concurrent.futures`` with a forkserver, or spawn
+    where there is none: never fork, which would copy a MuJoCo or BLAS state in use)."""
+
+    def __init__(self, workers: int | None = None) -> None:
+        n = (os.cpu_count() or 1) if workers is None else workers
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise ExecutorError(f"workers = {workers!r}: expected an integer >= 1")
+        self.workers = n
+        self.description = f"{n} local worker process{'es' if n > 1 else ''}"
+
+    def run(self, fn: Job[T], tasks: Sequence[T]) -> Iterator[tuple[int, dict[str, Any]]]:
+        if not tasks:
+            return
+        methods = multiprocessing.get_all_start_methods()
+        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        if ctx.get_start_method() == "forkserver":
+            ctx.set_forkserver_preload(_PRELOAD)
+        for var in _THREAD_VARS:
+            os.environ.setdefault(var, "1")  # the workers inherit the environment
+        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx)
+        try:
+            futures: dict[Future[dict[str, Any]], int] = {
+                pool.submit(fn, task): i for i, task in enumerate(tasks)
+            }
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in sorted(done, key=futures.__getitem__):
+                    try:
+                        result = fut.result()
+                    except Exception as exc:  # the worker died (killed, out of memory)
+                        result = {"error": f"worker lost: {one_line(exc)}"}
+                    yield futures[fut], result
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayExecutor:
+    """Jobs as Ray tasks (one CPU each, retried on a lost node): on the cluster at ``address``
+    (``"auto"``: the one this machine belongs to), on a local cluster started for the run
+    (``"local"``), or on the Ray session already initialised in this process."""
+
+    def __init__(self, address: str = "auto", *, max_retries: int = 3) -> None:
+        self.address = address
+        self.max_retries = max_retries
+        self.description = f"Ray ({address})"
+
+    def run(self, fn: Job[T], tasks: Sequence[T]) -> Iterator[tuple[int, dict[str, Any]]]:
+        ray = import_ray()
+        started = False
+        if not ray.is_initialized():
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
+            if self.address != "local":
+                kwargs["address"] = self.address
+            try:
+                ray.init(**kwargs)
+            except Exception as exc:  # ConnectionError, ValueError, RuntimeError ...
+                raise ExecutorError(f"--ray {self.address}: {one_line(exc)}") from None
+            started = True
+        try:
+            remote = ray.remote(num_cpus=1, max_retries=self.max_retries)(fn)
+            refs = {remote.remote(task): i for i, task in enumerate(tasks)}
+            while refs:
+                done, _ = ray.wait(list(refs), num_returns=1)
+                for ref in done:
+                    i = refs.pop(ref)
+                    try:
+                        result = ray.get(ref)
+                    except Exception as exc:  # the task failed after its retries
+                        result = {"error": f"Ray task lost: {one_line(exc)}"}
+                    yield i, result
+        finally:
+            if started:
+                ray.shutdown()
+
+
+def import_ray() -> Any:
+    """The ``ray`` module, or an :class:`ExecutorError` saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise ExecutorError(
+            "--ray needs Ray, which is not installed: pip install 'vinespray[ray]'"
+        ) from None
+    return ray
+
+
+def make_executor(*, workers: int | None = None, ray: str | None = None) -> Executor:
+    """The executor the CLI options ask for: Ray at ``ray`` when given, else local workers
+    (``workers``; default the number of cores; 1: this process, no pool)."""
+    if ray is not None:
+        import_ray()
+        return RayExecutor(ray)
+    if workers == 1:
+        return SerialExecutor()
+    return ProcessExecutor(workers)
