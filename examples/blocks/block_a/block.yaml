@@ -21,26 +21,26 @@ rows:
   - name: r04            # vigorous, 20.4 m
     left: r04_left.yaml
     right: r04_right.yaml
-  - name: r05            # young, 30.8 m
+  - name: r05            # young, 29.2 m
     left: r05_left.yaml
     right: r05_right.yaml
-  - name: r06            # gappy, 23.5 m
+  - name: r06            # gappy, 21.5 m
     left: r06_left.yaml
     right: r06_right.yaml
-  - name: r07            # vigorous, 30.7 m
+  - name: r07            # vigorous, 30.4 m
     right: r07_right.yaml
-  - name: r08            # young, 29.4 m
+  - name: r08            # young, 21.2 m
     left: r08_left.yaml
     right: r08_right.yaml
-  - name: r09            # gappy, 28.4 m
+  - name: r09            # gappy, 29.1 m
     left: r09_left.yaml
     right: r09_right.yaml
-  - name: r10            # vigorous, 23.9 m
+  - name: r10            # vigorous, 23.6 m
     left: r10_left.yaml
     right: r10_right.yaml
-  - name: r11            # young, 21.5 m
+  - name: r11            # young, 28.6 m
     left: r11_left.yaml
     right: r11_right.yaml
-  - name: r12            # gappy, 26.7 m
+  - name: r12            # gappy, 27.1 m
     left: r12_left.yaml
     right: r12_right.yaml

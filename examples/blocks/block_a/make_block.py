@@ -72,6 +72,7 @@ def _vines(rng: np.random.Generator, length: float, canopy: str) -> list[tuple[f
         else:
             gap = rng.uniform(0.4, 1.0)
         x0 = round(end + gap, 2)
+    out[-1] = (out[-1][0], round(length, 2))  # the last vine reaches the row's end
     return out
 
 

@@ -12,6 +12,7 @@ Ray (``pip install vinespray[ray]``) is imported only when a Ray executor runs.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing
 import os
@@ -52,13 +53,27 @@ class Executor(Protocol):
 
 
 class SerialExecutor:
-    """Every job in this process, one after the other, in order."""
+    """Every job in this process, one after the other, in order, on one BLAS thread like a
+    worker process (a matrix product summed by two threads can differ in its last bits).
+
+    The BLAS threads are limited with ``threadpoolctl`` when it is installed; without it, run
+    with ``OPENBLAS_NUM_THREADS=1`` (the ``vinespray`` command sets it before numpy loads).
+    """
 
     description = "this process"
 
     def run(self, fn: Job[T], tasks: Sequence[T]) -> Iterator[tuple[int, dict[str, Any]]]:
-        for i, task in enumerate(tasks):
-            yield i, fn(task)
+        with _one_blas_thread():
+            for i, task in enumerate(tasks):
+                yield i, fn(task)
+
+
+def _one_blas_thread() -> contextlib.AbstractContextManager[object]:
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
 
 
 class ProcessExecutor:

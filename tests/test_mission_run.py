@@ -1,0 +1,173 @@
+"""Missions on the tiny test block: the same result on every executor, resuming after a killed
+process, a failing pass, and the ``vinespray mission`` command."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+
+from vinespray.cli import main
+from vinespray.mission.block import load_block
+from vinespray.mission.executors import ProcessExecutor, RayExecutor, SerialExecutor
+from vinespray.mission.mission import (
+    MISSION_JSON,
+    PASSES_DIR,
+    MissionError,
+    PassTask,
+    execute,
+    run_mission,
+    strip_run,
+)
+from vinespray.mission.report import write_mission
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "tests" / "data" / "block_tiny" / "block.yaml"
+ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The tiny block in this process, uninterrupted."""
+    out = tmp_path_factory.mktemp("ref") / "mission"
+    doc = run_mission(load_block(TINY), out, executor=SerialExecutor(), plant="kinematic")
+    return doc
+
+
+def test_reference_mission(reference: dict[str, Any]) -> None:
+    assert reference["complete"] and not reference["failed"]
+    passes = reference["passes"]
+    assert [(p["row"], p["side"]) for p in passes] == [("a", "right"), ("a", "left"), ("b", "right")]
+    for p in passes:
+        assert p["finished"] and p["coverage"] > 0.95 and 0 < p["liquid_l"] < 1.0
+    # the 1 L tank does not last the third pass
+    assert [p["refill_before"] for p in passes] == [False, False, True]
+    t = reference["totals"]
+    assert t["refills"] == 1
+    assert t["spray_time_s"] == pytest.approx(sum(p["time_s"] for p in passes))
+    assert t["time_s"] == pytest.approx(
+        t["spray_time_s"] + sum(leg["time_s"] for leg in reference["legs"])
+    )
+    # b's right side is the same canopy as a's left, driven -x (mirrored): nearly the same pass
+    assert passes[2]["liquid_l"] == pytest.approx(passes[1]["liquid_l"], rel=0.02)
+
+
+def test_process_pool_gives_the_same_mission(reference: dict[str, Any], tmp_path: Path) -> None:
+    doc = run_mission(load_block(TINY), tmp_path / "m", executor=ProcessExecutor(2), plant="kinematic")
+    assert strip_run(doc) == strip_run(reference)
+    assert doc["run"]["executor"] == "2 local worker processes"
+
+
+@pytest.mark.slow
+def test_ray_local_cluster_gives_the_same_mission(reference: dict[str, Any], tmp_path: Path) -> None:
+    ray = pytest.importorskip("ray")
+    os.environ.setdefault("PYTHONPATH", ENV["PYTHONPATH"])  # the Ray workers import vinespray
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        doc = run_mission(load_block(TINY), tmp_path / "m", executor=RayExecutor(), plant="kinematic")
+    finally:
+        ray.shutdown()
+    assert strip_run(doc) == strip_run(reference)
+
+
+def _start(out: Path, *extra: str) -> subprocess.Popen[bytes]:
+    cmd = [sys.executable, "-m", "vinespray.cli", "mission", str(TINY), "--out", str(out)]
+    return subprocess.Popen(
+        [*cmd, "--quiet", *extra], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+
+
+def _wait_for_passes(proc: subprocess.Popen[bytes], out: Path, n: int) -> None:
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline:
+        if len(list((out / PASSES_DIR).glob("*.json"))) >= n:
+            return
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.05)
+    raise AssertionError("no pass finished in time")
+
+
+@pytest.mark.parametrize(("sig", "workers"), [(signal.SIGKILL, "1"), (signal.SIGINT, "2")])
+def test_killed_mission_resumes_to_the_same_result(
+    reference: dict[str, Any], tmp_path: Path, sig: signal.Signals, workers: str
+) -> None:
+    out = tmp_path / "m"
+    proc = _start(out, "--workers", workers)
+    _wait_for_passes(proc, out, 1)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode != 0
+    if sig == signal.SIGINT:
+        assert b"interrupted" in err
+    assert not (out / MISSION_JSON).exists()
+    stored = len(list((out / PASSES_DIR).glob("*.json")))
+    assert 1 <= stored < 3
+    code = main(["mission", str(TINY), "--out", str(out), "--resume", "--workers", "1", "-q"])
+    assert code == 0
+    doc = json.loads((out / MISSION_JSON).read_text())
+    assert doc["run"]["passes_reused"] == stored
+    assert doc["run"]["passes_simulated"] == 3 - stored
+    assert strip_run(doc) == strip_run(json.loads(json.dumps(reference)))
+
+
+def test_failing_pass_is_reported_and_the_others_finish(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src = TINY.parent
+    block = yaml.safe_load(TINY.read_text())
+    block["rows"][1]["config"] = "short.yaml"  # row b: too little time to finish
+    for row in block["rows"]:
+        for side in ("left", "right"):
+            if side in row:
+                row[side] = str(src / row[side])
+    (tmp_path / "short.yaml").write_text("sim: {max_duration: 5.0}\n")
+    (tmp_path / "block.yaml").write_text(yaml.safe_dump(block))
+    out = tmp_path / "m"
+    code = main(["mission", str(tmp_path / "block.yaml"), "--out", str(out), "--workers", "1", "-q"])
+    assert code == 1
+    doc = json.loads((out / MISSION_JSON).read_text())
+    assert doc["complete"] is False
+    assert [(f["row"], f["side"]) for f in doc["failed"]] == [("b", "right")]
+    assert "did not finish" in doc["failed"][0]["error"]
+    ok = [p for p in doc["passes"] if "error" not in p]
+    assert len(ok) == 2 and all(p["finished"] for p in ok)
+    assert len(list((out / PASSES_DIR).glob("*.json"))) == 2  # the failed pass is not stored
+    assert "pass b/right failed" in capsys.readouterr().err
+    assert "Failed passes" in (out / "report.md").read_text()
+
+
+def test_execute_returns_errors() -> None:
+    cfg_task = PassTask(key="k", label="x", row=None, config=None)  # type: ignore[arg-type]
+    result = execute(cfg_task)
+    assert "error" in result and "wall_s" in result
+
+
+def test_out_directory_is_checked(tmp_path: Path) -> None:
+    (tmp_path / "mine.txt").write_text("a user's file")
+    with pytest.raises(MissionError, match="not a mission's directory"):
+        run_mission(load_block(TINY), tmp_path)
+    assert (tmp_path / "mine.txt").exists()
+
+
+def test_write_mission_outputs(reference: dict[str, Any], tmp_path: Path) -> None:
+    paths = write_mission(load_block(TINY), reference, tmp_path)
+    assert [p.name for p in paths] == ["mission.json", "report.md", "map.png"]
+    assert json.loads(paths[0].read_text()) == json.loads(json.dumps(reference))
+    assert paths[2].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    report = paths[1].read_text()
+    assert "| refill trips (1) |" in report and "map.png" in report
+
+
+def test_cli_bad_block_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "b.yaml").write_text("rows: 3\n")
+    assert main(["mission", str(tmp_path / "b.yaml"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "b.yaml" in err
