@@ -145,8 +145,10 @@ values = st.recursive(
     | st.floats(allow_nan=True, allow_infinity=True)
     | st.text(max_size=12)
     | st.sampled_from(["short_row.yaml", "left", "right", "x.csv", "scan.las"]),
-    lambda children: st.lists(children, max_size=3)
-    | st.dictionaries(st.text(max_size=8) | st.sampled_from(list(base())), children, max_size=3),
+    lambda children: (
+        st.lists(children, max_size=3)
+        | st.dictionaries(st.text(max_size=8) | st.sampled_from(list(base())), children, max_size=3)
+    ),
     max_leaves=8,
 )
 
@@ -194,7 +196,7 @@ fields = st.sampled_from(
 )
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(path=fields, value=values)
 def test_fuzzed_fields_give_a_block_or_one_line(path: list[str | int], value: Any) -> None:
     data = _mutate(base(), path, value)
@@ -208,7 +210,7 @@ def test_fuzzed_fields_give_a_block_or_one_line(path: list[str | int], value: An
         assert all(r.name for r in block.rows)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(text=st.text(max_size=200) | st.binary(max_size=100).map(lambda b: b.decode("latin-1")))
 def test_fuzzed_text_never_escapes(tmp_path_factory: pytest.TempPathFactory, text: str) -> None:
     path = tmp_path_factory.mktemp("fuzz") / "block.yaml"

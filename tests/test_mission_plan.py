@@ -1,7 +1,9 @@
-"""Mission planning against hand-computed cases: sides, directions, order, turns, refills, totals."""
+"""Mission planning against hand-computed cases: sides, directions, order, turns, refills,
+totals."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -56,13 +58,13 @@ def make_block(
 
 def test_every_side_once_from_its_alley_in_the_arms_direction() -> None:
     for arm_side, left_dir in (("right", 1), ("left", -1)):
-        block = make_block([(True, True), (True, False), (False, True), (True, True)], arm_side=arm_side)
+        block = make_block(
+            [(True, True), (True, False), (False, True), (True, True)], arm_side=arm_side
+        )
         passes = plan(block)
         sprayed = [(p.row, p.side) for p in passes]
-        assert sorted(sprayed) == sorted(
-            [("r0", "left"), ("r0", "right"), ("r1", "left"), ("r2", "right")]
-            + [("r3", "left"), ("r3", "right")]
-        )
+        expected = [("r0", "left"), ("r0", "right"), ("r1", "left"), ("r2", "right")]
+        assert sorted(sprayed) == sorted([*expected, ("r3", "left"), ("r3", "right")])
         assert len(set(sprayed)) == len(sprayed)
         for p in passes:
             # the left side faces +y: sprayed from the alley above the row, which has the row on
@@ -119,7 +121,7 @@ def test_turn_length_is_the_drawn_path() -> None:
         kind, dist, path = transit(block, first, by[label])  # -x passes start at the far end
         assert kind == "turn"
         assert dist == pytest.approx(turn_length(block, dy))
-        drawn = sum(math.dist(p, q) for p, q in zip(path[:-1], path[1:], strict=True))
+        drawn = sum(math.dist(p, q) for p, q in itertools.pairwise(path))
         assert drawn == pytest.approx(dist, rel=0.01)  # 8 chords per quarter circle
         assert path[0] == (2.0, first.y_m) and path[-1] == (2.0, by[label].y_m)
     assert turn_length(block, 5.0) == pytest.approx(math.pi * R + 5.0 - 2 * R)
@@ -138,7 +140,9 @@ def test_refill_leg_and_totals_add_up() -> None:
     passes = plan(block)
     results = [
         {"time_s": t, "liquid_l": v, "coverage": 0.99, "waste": 0.1, "finished": True}
-        for t, v in zip([10.0, 20.0, 30.0, 40.0, 50.0, 60.0], [0.4, 0.4, 0.4, 0.7, 0.2, 0.5], strict=True)
+        for t, v in zip(
+            [10.0, 20.0, 30.0, 40.0, 50.0, 60.0], [0.4, 0.4, 0.4, 0.7, 0.2, 0.5], strict=True
+        )
     ]
     doc = mission_document(block, passes, pass_tasks(block, passes), results)
     assert [p["refill_before"] for p in doc["passes"]] == [False, False, True, True, False, True]
@@ -156,7 +160,9 @@ def test_refill_leg_and_totals_add_up() -> None:
     assert t["time_s"] == pytest.approx(
         t["spray_time_s"] + t["turn_time_s"] + t["refill_time_s"] + t["transit_time_s"]
     )
-    assert t["refill_time_s"] == pytest.approx(sum(x["time_s"] for x in legs if x["kind"] == "refill"))
+    assert t["refill_time_s"] == pytest.approx(
+        sum(x["time_s"] for x in legs if x["kind"] == "refill")
+    )
     lwa = 6 * canopy().foliage_area
     assert t["l_per_ha_lwa"] == pytest.approx(2.6 / (lwa / 1e4))
 

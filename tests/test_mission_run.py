@@ -45,7 +45,11 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
 def test_reference_mission(reference: dict[str, Any]) -> None:
     assert reference["complete"] and not reference["failed"]
     passes = reference["passes"]
-    assert [(p["row"], p["side"]) for p in passes] == [("a", "right"), ("a", "left"), ("b", "right")]
+    assert [(p["row"], p["side"]) for p in passes] == [
+        ("a", "right"),
+        ("a", "left"),
+        ("b", "right"),
+    ]
     for p in passes:
         assert p["finished"] and p["coverage"] > 0.95 and 0 < p["liquid_l"] < 1.0
     # the 1 L tank does not last the third pass
@@ -61,18 +65,24 @@ def test_reference_mission(reference: dict[str, Any]) -> None:
 
 
 def test_process_pool_gives_the_same_mission(reference: dict[str, Any], tmp_path: Path) -> None:
-    doc = run_mission(load_block(TINY), tmp_path / "m", executor=ProcessExecutor(2), plant="kinematic")
+    doc = run_mission(
+        load_block(TINY), tmp_path / "m", executor=ProcessExecutor(2), plant="kinematic"
+    )
     assert strip_run(doc) == strip_run(reference)
     assert doc["run"]["executor"] == "2 local worker processes"
 
 
 @pytest.mark.slow
-def test_ray_local_cluster_gives_the_same_mission(reference: dict[str, Any], tmp_path: Path) -> None:
+def test_ray_local_cluster_gives_the_same_mission(
+    reference: dict[str, Any], tmp_path: Path
+) -> None:
     ray = pytest.importorskip("ray")
     os.environ.setdefault("PYTHONPATH", ENV["PYTHONPATH"])  # the Ray workers import vinespray
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        doc = run_mission(load_block(TINY), tmp_path / "m", executor=RayExecutor(), plant="kinematic")
+        doc = run_mission(
+            load_block(TINY), tmp_path / "m", executor=RayExecutor(), plant="kinematic"
+        )
     finally:
         ray.shutdown()
     assert strip_run(doc) == strip_run(reference)
@@ -95,7 +105,10 @@ def _wait_for_passes(proc: subprocess.Popen[bytes], out: Path, n: int) -> None:
     raise AssertionError("no pass finished in time")
 
 
-@pytest.mark.parametrize(("sig", "workers"), [(signal.SIGKILL, "1"), (signal.SIGINT, "2")])
+@pytest.mark.parametrize(
+    ("sig", "workers"),
+    [(signal.SIGKILL, "1"), pytest.param(signal.SIGINT, "2", marks=pytest.mark.slow)],
+)
 def test_killed_mission_resumes_to_the_same_result(
     reference: dict[str, Any], tmp_path: Path, sig: signal.Signals, workers: str
 ) -> None:
@@ -131,7 +144,9 @@ def test_failing_pass_is_reported_and_the_others_finish(
     (tmp_path / "short.yaml").write_text("sim: {max_duration: 5.0}\n")
     (tmp_path / "block.yaml").write_text(yaml.safe_dump(block))
     out = tmp_path / "m"
-    code = main(["mission", str(tmp_path / "block.yaml"), "--out", str(out), "--workers", "1", "-q"])
+    code = main(
+        ["mission", str(tmp_path / "block.yaml"), "--out", str(out), "--workers", "1", "-q"]
+    )
     assert code == 1
     doc = json.loads((out / MISSION_JSON).read_text())
     assert doc["complete"] is False

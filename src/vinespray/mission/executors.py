@@ -16,6 +16,7 @@ import contextlib
 import logging
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, Protocol, TypeVar
@@ -96,7 +97,10 @@ class ProcessExecutor:
             ctx.set_forkserver_preload(_PRELOAD)
         for var in _THREAD_VARS:
             os.environ.setdefault(var, "1")  # the workers inherit the environment
-        pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=ctx)
+        pool = ProcessPoolExecutor(
+            max_workers=min(self.workers, len(tasks)), mp_context=ctx, initializer=_worker_init
+        )
+        finished = False
         try:
             futures: dict[Future[dict[str, Any]], int] = {
                 pool.submit(fn, task): i for i, task in enumerate(tasks)
@@ -110,8 +114,25 @@ class ProcessExecutor:
                     except Exception as exc:  # the worker died (killed, out of memory)
                         result = {"error": f"worker lost: {one_line(exc)}"}
                     yield futures[fut], result
+            finished = True
         finally:
+            if not finished:  # interrupted (Ctrl-C) or abandoned: stop the running jobs too
+                _terminate_workers(pool)
             pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _worker_init() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them (no traceback from each)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _terminate_workers(pool: ProcessPoolExecutor) -> None:
+    terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for proc in list(getattr(pool, "_processes", {}).values()):  # earlier: the same by hand
+        proc.terminate()
 
 
 class RayExecutor:

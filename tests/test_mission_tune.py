@@ -1,0 +1,57 @@
+"""``vinespray tune`` on the test suite's short row with a few trials."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import pytest
+
+from vinespray.config import RunConfig, load_config
+from vinespray.mission.executors import SerialExecutor
+from vinespray.mission.tune import SPACE, run_tune, start_params, trial_config, write_tune
+from vinespray.row.model import Row
+from vinespray.spray.metrics import nominal_dose
+
+pytest.importorskip("optuna")
+
+
+def test_start_params_give_back_the_configuration() -> None:
+    base = RunConfig()
+    assert trial_config(base, start_params(base)) == base
+
+
+def test_trials_keep_the_design_dose() -> None:
+    base = RunConfig()
+    params = {**start_params(base), "width_scale": 1.3, "offset_scale": 0.8}
+    cfg = trial_config(base, params)
+    assert cfg.reference.spray_width == pytest.approx(1.3 * base.reference.spray_width)
+
+    def dose(c: RunConfig) -> float:
+        ref = c.reference
+        return nominal_dose(c.nozzle, reference_speed=ref.speed, spray_width=ref.spray_width)
+
+    assert dose(cfg) == pytest.approx(dose(base), rel=1e-5)
+
+
+def test_tune_runs_resumes_and_writes(short_row: Row, tmp_path: Path) -> None:
+    out = tmp_path / "tune"
+    first = run_tune([short_row], out, trials=2, executor=SerialExecutor(), seed=1)
+    assert [t.number for t in first.trials] == [0, 1]
+    assert first.trials[0].params == start_params(RunConfig().replace())
+    # the defaults waste 14 % on this row: they miss the bar
+    assert not first.trials[0].feasible and first.trials[0].waste_max > 0.10
+    # resumed: the two finished trials are kept, one more runs
+    again = run_tune([short_row], out, trials=3, executor=SerialExecutor(), seed=1)
+    assert [t.number for t in again.trials] == [0, 1, 2]
+    assert again.trials[1].rows == first.trials[1].rows
+    paths = write_tune(again, out)
+    names = {p.name for p in paths}
+    assert {"trials.csv", "tradeoff.png", "tune.json", "tune.md"} <= names
+    with (out / "trials.csv").open() as fh:
+        table = list(csv.DictReader(fh))
+    assert len(table) == 3 and set(SPACE) <= set(table[0])
+    assert float(table[0]["row_time_s"]) == pytest.approx(again.trials[0].row_time_s)
+    if again.best is not None:
+        cfg = load_config(out / "best.yaml")
+        assert cfg == again.best.config
