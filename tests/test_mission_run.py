@@ -181,6 +181,31 @@ def test_write_mission_outputs(reference: dict[str, Any], tmp_path: Path) -> Non
     assert "| refill trips (1) |" in report and "map.png" in report
 
 
+def test_missing_ray_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    from vinespray.mission.executors import ExecutorError, make_executor
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
+    with pytest.raises(ExecutorError, match=r"pip install 'vinespray\[ray\]'"):
+        make_executor(ray="auto")
+    assert isinstance(make_executor(workers=1), SerialExecutor)
+    assert make_executor(workers=3).workers == 3  # type: ignore[attr-defined]
+
+
+def test_without_resume_a_previous_mission_is_started_again(
+    reference: dict[str, Any], tmp_path: Path
+) -> None:
+    out = tmp_path / "m"
+    (out / PASSES_DIR).mkdir(parents=True)
+    stale = out / PASSES_DIR / ("0" * 32 + ".json")
+    stale.write_text("{}")
+    other = out / PASSES_DIR / "notes.txt"
+    other.write_text("mine")
+    doc = run_mission(load_block(TINY), out, executor=SerialExecutor(), plant="kinematic")
+    assert not stale.exists() and other.exists()  # only its own pass files are removed
+    assert doc["run"]["passes_simulated"] == 3
+    assert strip_run(doc) == strip_run(reference)
+
+
 def test_cli_bad_block_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "b.yaml").write_text("rows: 3\n")
     assert main(["mission", str(tmp_path / "b.yaml"), "--out", str(tmp_path / "o")]) == 2

@@ -3,17 +3,33 @@
 from __future__ import annotations
 
 import csv
+import sys
 from pathlib import Path
 
 import pytest
 
+from vinespray.cli import main
 from vinespray.config import RunConfig, load_config
 from vinespray.mission.executors import SerialExecutor
-from vinespray.mission.tune import SPACE, run_tune, start_params, trial_config, write_tune
+from vinespray.mission.tune import (
+    SPACE,
+    TuneError,
+    import_optuna,
+    run_tune,
+    start_params,
+    trial_config,
+    write_tune,
+)
 from vinespray.row.model import Row
 from vinespray.spray.metrics import nominal_dose
 
 pytest.importorskip("optuna")
+
+
+def test_missing_optuna_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "optuna", None)
+    with pytest.raises(TuneError, match=r"pip install 'vinespray\[tune\]'"):
+        import_optuna()
 
 
 def test_start_params_give_back_the_configuration() -> None:
@@ -36,7 +52,10 @@ def test_trials_keep_the_design_dose() -> None:
 
 def test_tune_runs_resumes_and_writes(short_row: Row, tmp_path: Path) -> None:
     out = tmp_path / "tune"
-    first = run_tune([short_row], out, trials=2, executor=SerialExecutor(), seed=1)
+    row_file = Path(__file__).parent / "data" / "short_row.yaml"
+    args = ["tune", str(row_file), "--trials", "2", "--out", str(out), "--workers", "1"]
+    assert main([*args, "--seed", "1", "-q"]) == 0
+    first = run_tune([short_row], out, trials=2, executor=SerialExecutor(), seed=1)  # no new trial
     assert [t.number for t in first.trials] == [0, 1]
     assert first.trials[0].params == start_params(RunConfig().replace())
     # the defaults waste 14 % on this row: they miss the bar

@@ -184,7 +184,11 @@ def run_mission(
     tasks = pass_tasks(block, passes, config=config, plant=plant)
     results: list[dict[str, Any] | None] = [store.get(t.key) if resume else None for t in tasks]
     reused = sum(r is not None for r in results)
-    todo = [i for i, r in enumerate(results) if r is None]
+    # largest canopies first (about the longest simulations): the workers finish together
+    todo = sorted(
+        (i for i, r in enumerate(results) if r is None),
+        key=lambda i: -passes[i].canopy.foliage_area,
+    )
     done = reused
     if progress is not None:
         progress(done / max(len(tasks), 1))
