@@ -149,6 +149,8 @@ class RayExecutor:
         ray = import_ray()
         started = False
         if not ray.is_initialized():
+            for var in _THREAD_VARS:  # a local cluster's workers inherit the environment
+                os.environ.setdefault(var, "1")
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
             if self.address != "local":
                 kwargs["address"] = self.address
