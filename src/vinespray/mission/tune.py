@@ -392,11 +392,17 @@ def _write_figure(result: TuneResult, path: Path) -> None:
 
     fig, ax = plt.subplots(figsize=(7, 4.5))
     ok = [t for t in result.trials if t.ok]
-    for feasible, colour, label in (
-        (True, "tab:green", "meets the bar"),
-        (False, "tab:red", "misses it"),
-    ):
-        pts = [t for t in ok if t.feasible == feasible]
+    groups = (
+        ("tab:green", "meets the bar", lambda t: t.feasible),
+        ("tab:orange", "coverage < 99 %", lambda t: t.coverage_min < COVERAGE_MIN),
+        (
+            "tab:red",
+            "waste > 10 % only",
+            lambda t: not t.feasible and t.coverage_min >= COVERAGE_MIN,
+        ),
+    )
+    for colour, label, member in groups:
+        pts = [t for t in ok if member(t)]
         ax.scatter(
             [100 * t.waste_max for t in pts],
             [t.row_time_s for t in pts],
