@@ -2,7 +2,9 @@
 
 Prints, per worker count: the mission's wall time, the median, p99 and max of the passes' own
 wall times, and the speed-up over 1 worker; checks that both give the same ``mission.json``
-(wall times aside). Both runs use worker processes (``ProcessExecutor``), so the ratio is the
+(wall times aside). "cores used" is the passes' CPU time over the mission's wall time: how
+many cores the run actually had (below the worker count on a busy machine). Both runs use worker
+processes (``ProcessExecutor``), so the ratio is the
 parallel gain alone. The machine's load average is printed before and after: on a shared machine
 the ratio is only meaningful when nothing else runs.
 
@@ -62,7 +64,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"{'workers':>7} {'passes':>6} {'wall [s]':>9} {'pass median [s]':>16} "
-        f"{'pass p99 [s]':>13} {'pass max [s]':>13} {'speed-up':>9}"
+        f"{'pass p99 [s]':>13} {'pass max [s]':>13} {'CPU [s]':>8} {'cores used':>10} "
+        f"{'speed-up':>9}"
     )
     baseline = None
     reference = None
@@ -71,11 +74,12 @@ def main(argv: list[str] | None = None) -> int:
             doc = run_mission(block, Path(tmp) / "m", executor=ProcessExecutor(n), plant=args.plant)
         wall = doc["run"]["wall_time_s"]
         per_pass = np.array([p["wall_s"] for p in doc["passes"]])
+        cpu = sum(p["cpu_s"] for p in doc["passes"])
         baseline = baseline or wall
         print(
             f"{n:>7} {len(per_pass):>6} {wall:>9.1f} {np.median(per_pass):>16.2f} "
-            f"{np.percentile(per_pass, 99):>13.2f} {per_pass.max():>13.2f} "
-            f"{baseline / wall:>8.2f}x"
+            f"{np.percentile(per_pass, 99):>13.2f} {per_pass.max():>13.2f} {cpu:>8.1f} "
+            f"{cpu / wall:>10.2f} {baseline / wall:>8.2f}x"
         )
         if reference is None:
             reference = strip_run(doc)

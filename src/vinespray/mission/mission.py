@@ -42,7 +42,7 @@ MISSION_JSON = "mission.json"
 _KEY = re.compile(r"[0-9a-f]{32}\.json")
 #: keys of ``mission.json`` that depend on the machine and the run, not on the inputs
 RUN_KEYS = ("run",)
-PASS_RUN_KEYS = ("wall_s", "reused")
+PASS_RUN_KEYS = ("wall_s", "cpu_s", "reused")
 
 
 class MissionError(VinesprayError):
@@ -62,7 +62,7 @@ class PassTask:
 def execute(task: PassTask) -> dict[str, Any]:
     """Simulate one pass; errors are returned as ``{"error": ...}``, never raised. A pass the
     controller did not finish (time limit) is an error too, with its metrics kept."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     try:
         out: dict[str, Any] = run_pass(task.row, task.config)
         if not out["finished"]:
@@ -70,6 +70,7 @@ def execute(task: PassTask) -> dict[str, Any]:
     except Exception as exc:
         out = {"error": one_line(exc)}
     out["wall_s"] = time.perf_counter() - t0
+    out["cpu_s"] = time.process_time() - cpu0
     return out
 
 
