@@ -155,7 +155,9 @@ def test_failing_pass_is_reported_and_the_others_finish(
     ok = [p for p in doc["passes"] if "error" not in p]
     assert len(ok) == 2 and all(p["finished"] for p in ok)
     assert len(list((out / PASSES_DIR).glob("*.json"))) == 2  # the failed pass is not stored
-    assert "pass b/right failed" in capsys.readouterr().err
+    captured = capsys.readouterr()
+    assert "pass b/right failed" in captured.err
+    assert "INCOMPLETE, 1 pass(es) failed" in captured.out
     assert "Failed passes" in (out / "report.md").read_text()
 
 
