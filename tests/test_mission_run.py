@@ -131,6 +131,45 @@ def test_killed_mission_resumes_to_the_same_result(
     assert strip_run(doc) == strip_run(json.loads(json.dumps(reference)))
 
 
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the worker processes in /proc")
+def test_killed_worker_is_replaced(reference: dict[str, Any], tmp_path: Path) -> None:
+    out = tmp_path / "m"
+    proc = _start(out, "--workers", "2")
+    workers: list[int] = []
+    deadline = time.monotonic() + 60.0
+    while not workers and time.monotonic() < deadline:  # forked by the forkserver
+        for child in _children(proc.pid):
+            workers += [w for w in _children(child) if b"forkserver" in _cmdline(w)]
+        time.sleep(0.05)
+    assert workers, "no worker process appeared"
+    os.kill(workers[0], signal.SIGKILL)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert b"a worker process died" in err
+    doc = json.loads((out / MISSION_JSON).read_text())
+    assert strip_run(doc) == strip_run(json.loads(json.dumps(reference)))
+
+
 def test_failing_pass_is_reported_and_the_others_finish(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

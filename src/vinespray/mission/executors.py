@@ -2,8 +2,8 @@
 
 Every executor runs a module-level function ``fn(task) -> dict`` on each task and yields
 ``(index, result)`` as the jobs finish, in any order. The function catches its own errors and
-reports them in its result; a job the executor itself lost (a killed worker process, a Ray task
-that failed after its retries) is yielded as ``{"error": ...}``. Whichever executor runs them,
+reports them in its result; a job the executor itself lost (a worker process killed twice, a Ray
+task that failed after its retries) is yielded as ``{"error": ...}``. Whichever executor runs them,
 the jobs compute the same results: they take their seeds from their task, never from the
 process they run in.
 
@@ -19,6 +19,7 @@ import os
 import signal
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, TypeVar
 
 from vinespray.errors import VinesprayError
@@ -79,18 +80,40 @@ def _one_blas_thread() -> contextlib.AbstractContextManager[object]:
 
 class ProcessExecutor:
     """Jobs in ``workers`` local processes (``concurrent.futures`` with a forkserver, or spawn
-    where there is none: never fork, which would copy a MuJoCo or BLAS state in use)."""
+    where there is none: never fork, which would copy a MuJoCo or BLAS state in use).
 
-    def __init__(self, workers: int | None = None) -> None:
+    A worker that dies (killed, out of memory) breaks the pool and every job it held; those jobs
+    run again once on a fresh pool (``max_retries``, as Ray retries a task on a lost node).
+    """
+
+    def __init__(self, workers: int | None = None, *, max_retries: int = 1) -> None:
         n = (os.cpu_count() or 1) if workers is None else workers
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise ExecutorError(f"workers = {workers!r}: expected an integer >= 1")
         self.workers = n
+        self.max_retries = max_retries
         self.description = f"{n} local worker process{'es' if n > 1 else ''}"
 
     def run(self, fn: Job[T], tasks: Sequence[T]) -> Iterator[tuple[int, dict[str, Any]]]:
-        if not tasks:
-            return
+        todo = list(range(len(tasks)))
+        for attempt in range(self.max_retries + 1):
+            if not todo:
+                return
+            lost: list[int] = []
+            for i, result in self._run_pool(fn, tasks, todo):
+                if result is None:  # the pool broke under this job
+                    lost.append(i)
+                else:
+                    yield i, result
+            if lost and attempt < self.max_retries:
+                log.warning("a worker process died; running %d job(s) again", len(lost))
+            todo = lost
+        for i in todo:
+            yield i, {"error": "worker lost: a worker process died while running this pass"}
+
+    def _run_pool(
+        self, fn: Job[T], tasks: Sequence[T], todo: list[int]
+    ) -> Iterator[tuple[int, dict[str, Any] | None]]:
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         if ctx.get_start_method() == "forkserver":
@@ -98,21 +121,23 @@ class ProcessExecutor:
         for var in _THREAD_VARS:
             os.environ.setdefault(var, "1")  # the workers inherit the environment
         pool = ProcessPoolExecutor(
-            max_workers=min(self.workers, len(tasks)), mp_context=ctx, initializer=_worker_init
+            max_workers=min(self.workers, len(todo)), mp_context=ctx, initializer=_worker_init
         )
         finished = False
         try:
             futures: dict[Future[dict[str, Any]], int] = {
-                pool.submit(fn, task): i for i, task in enumerate(tasks)
+                pool.submit(fn, tasks[i]): i for i in todo
             }
             pending = set(futures)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in sorted(done, key=futures.__getitem__):
                     try:
-                        result = fut.result()
-                    except Exception as exc:  # the worker died (killed, out of memory)
-                        result = {"error": f"worker lost: {one_line(exc)}"}
+                        result: dict[str, Any] | None = fut.result()
+                    except BrokenProcessPool:
+                        result = None
+                    except Exception as exc:  # e.g. a result that cannot be sent back
+                        result = {"error": f"worker failed: {one_line(exc)}"}
                     yield futures[fut], result
             finished = True
         finally:
