@@ -1,4 +1,5 @@
-"""The vinespray command line: run, report, compare, validate, config, figure5 and more.
+"""The vinespray command line: run, report, compare, validate, config, figure5, scan, detect,
+edit, mission and tune.
 
 Every error a user can cause is reported as one line on stderr with a non-zero exit code (2 for
 bad input), never a traceback (set ``VINESPRAY_DEBUG=1`` to see one).
@@ -37,7 +38,11 @@ EXIT_RUN_FAILED = 1  # with --strict: the run went wrong (run_problems)
 #: modules that add their own sub-commands: each has ``register(subparsers)``, which adds its
 #: parsers with ``set_defaults(func=handler)``, ``handler(args) -> exit code``; they import
 #: their heavy dependencies inside the handler, so ``vinespray --help`` stays fast
-FEATURE_COMMANDS: tuple[str, ...] = ("vinespray.perception.commands", "vinespray.web.cli")
+FEATURE_COMMANDS: tuple[str, ...] = (
+    "vinespray.perception.commands",
+    "vinespray.web.cli",
+    "vinespray.mission.commands",
+)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -60,7 +60,7 @@ _CSV_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?
 _CSV_INDEX = re.compile(r"[0-9]+")
 
 
-def _show(value: Any) -> str:
+def show(value: Any) -> str:
     """A short, one-line picture of ``value`` for an error message.
 
     Containers are described, not printed: YAML aliases can make a small file parse into a
@@ -109,7 +109,7 @@ class _RowLoader(yaml.SafeLoader):
                 raise yaml.constructor.ConstructorError(
                     "while constructing a mapping",
                     node.start_mark,
-                    f"found duplicate key {_show(key)}",
+                    f"found duplicate key {show(key)}",
                     key_node.start_mark,
                 )
             seen.add(key)
@@ -156,11 +156,11 @@ def _number(value: Any, where: str) -> float:
     if isinstance(value, bool | np.bool_) or not isinstance(
         value, int | float | np.integer | np.floating
     ):
-        raise RowError(f"{where} = {_show(value)}: expected a number")
+        raise RowError(f"{where} = {show(value)}: expected a number")
     try:
         out = float(value)
     except OverflowError:
-        raise RowError(f"{where} = {_show(value)}: must be a finite number") from None
+        raise RowError(f"{where} = {show(value)}: must be a finite number") from None
     if not math.isfinite(out):
         raise RowError(f"{where} = {out}: must be a finite number")
     return out
@@ -170,14 +170,14 @@ def _numbers(values: Any, where: str) -> list[float]:
     if isinstance(values, np.ndarray) and values.ndim == 1:
         values = values.tolist()
     if not isinstance(values, list | tuple):
-        raise RowError(f"{where} = {_show(values)}: expected a list of numbers")
+        raise RowError(f"{where} = {show(values)}: expected a list of numbers")
     return [_number(v, f"{where}[{j}]") for j, v in enumerate(values)]
 
 
 def _check_keys(data: Mapping[Any, Any], known: tuple[str, ...], where: str) -> None:
     for key in data:
         if key not in known:
-            name = key if isinstance(key, str) else _show(key)
+            name = key if isinstance(key, str) else show(key)
             raise RowError(f"{where}{name}: unknown key (known keys: {', '.join(known)})")
 
 
@@ -188,20 +188,20 @@ def parse_row(data: object, *, source: str | None = None) -> Row:
     """
     pre = _prefix(source)
     if not isinstance(data, Mapping):
-        raise RowError(f"{pre}expected a mapping with a 'segments' list, got {_show(data)}")
+        raise RowError(f"{pre}expected a mapping with a 'segments' list, got {show(data)}")
     _check_keys(data, _TOP_KEYS, pre)
     if "version" in data:
         version = data["version"]
         if isinstance(version, bool) or version != FORMAT_VERSION:
             raise RowError(
-                f"{pre}version = {_show(version)}: unsupported row file version "
+                f"{pre}version = {show(version)}: unsupported row file version "
                 f"(this vinespray reads version {FORMAT_VERSION})"
             )
     name = data.get("name")
     if name is None:
         name = ""
     elif not isinstance(name, str):
-        raise RowError(f"{pre}name = {_show(name)}: expected a string (quote it)")
+        raise RowError(f"{pre}name = {show(name)}: expected a string (quote it)")
     canopy_y = None
     if "canopy_y" in data:
         canopy_y = _number(data["canopy_y"], f"{pre}canopy_y")
@@ -212,14 +212,14 @@ def parse_row(data: object, *, source: str | None = None) -> Row:
         raise RowError(f"{pre}segments: missing (a list of at least one segment is needed)")
     raw = data["segments"]
     if not isinstance(raw, list | tuple):
-        raise RowError(f"{pre}segments = {_show(raw)}: expected a list of segments")
+        raise RowError(f"{pre}segments = {show(raw)}: expected a list of segments")
     if not raw:
         raise RowError(f"{pre}segments: empty, at least one segment is needed")
     segments = []
     for i, seg in enumerate(raw):
         where = f"{pre}segments[{i}]"
         if not isinstance(seg, Mapping):
-            raise RowError(f"{where} = {_show(seg)}: expected a mapping with x, lower, upper")
+            raise RowError(f"{where} = {show(seg)}: expected a mapping with x, lower, upper")
         _check_keys(seg, _SEGMENT_KEYS, f"{where}.")
         fields = {}
         for key in _SEGMENT_KEYS:
@@ -275,13 +275,13 @@ def _csv_number(text: str, where: str) -> float:
         out = float(text)
         if math.isfinite(out):
             return out
-        raise RowError(f"{where} = {_show(text)}: must be a finite number")
+        raise RowError(f"{where} = {show(text)}: must be a finite number")
     try:
         not_finite = not math.isfinite(float(text))
     except ValueError:
         not_finite = False
     what = "must be a finite number" if not_finite else "expected a number"
-    raise RowError(f"{where} = {_show(text)}: {what}")
+    raise RowError(f"{where} = {show(text)}: {what}")
 
 
 def _parse_csv(text: str, source: str) -> Row:
@@ -318,7 +318,7 @@ def _parse_csv(text: str, source: str) -> Row:
         cells = [c.strip() for c in line.split(",")]
         if not header_seen:
             if tuple(cells) != CSV_HEADER:
-                raise RowError(f"{at}: header = {_show(line)}: expected {','.join(CSV_HEADER)}")
+                raise RowError(f"{at}: header = {show(line)}: expected {','.join(CSV_HEADER)}")
             header_seen = True
             continue
         if len(cells) != len(CSV_HEADER):
@@ -331,7 +331,7 @@ def _parse_csv(text: str, source: str) -> Row:
         if not _CSV_INDEX.fullmatch(index_text) or int(index_text) not in expected:
             allowed = " or ".join(map(str, expected))
             raise RowError(
-                f"{at}: segment = {_show(index_text)}: expected {allowed} "
+                f"{at}: segment = {show(index_text)}: expected {allowed} "
                 "(segments are numbered 0, 1, 2, ... in order)"
             )
         point = [
@@ -370,14 +370,14 @@ def _parse_csv(text: str, source: str) -> Row:
 
 def _csv_text(row: Row, comment: str | None, source: str) -> str:
     if "\n" in row.name or "\r" in row.name:
-        raise RowError(f"{source}: name = {_show(row.name)}: a CSV row name must be one line")
+        raise RowError(f"{source}: name = {show(row.name)}: a CSV row name must be one line")
     lines = _comment_lines(comment)
     for line in lines:
         body = line[1:].strip()
         if body.startswith(_NAME_DIRECTIVE) or body.startswith(_CANOPY_DIRECTIVE):
             what = "name" if body.startswith(_NAME_DIRECTIVE) else "canopy_y"
             raise RowError(
-                f"{source}: comment line {_show(line)} would read as the row's {what}; reword it"
+                f"{source}: comment line {show(line)} would read as the row's {what}; reword it"
             )
     if row.name:
         lines.append(f"# {_NAME_DIRECTIVE} {row.name}")
