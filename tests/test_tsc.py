@@ -312,9 +312,9 @@ def test_every_result_owns_its_joint_velocities(arm, solver):
 @pytest.mark.parametrize("dt", [0.0, -0.01, math.inf, math.nan])
 def test_a_period_that_is_not_positive_is_refused(tsc, dt):
     q = Q_PREFERRED.copy()
-    with pytest.raises(ValueError, match="dt = "):
+    with pytest.raises(ConfigError, match="dt = "):
         tsc.track(q, 0.05, 0.0, dt=dt)
-    with pytest.raises(ValueError, match="dt = "):
+    with pytest.raises(ConfigError, match="dt = "):
         tsc.bounds(q, dt)
 
 

@@ -35,3 +35,7 @@ class SolverError(VinesprayError):
 
 class SafetyStop(VinesprayError):
     """Raised by code that must not continue once the controller has stopped safely."""
+
+
+class MessageError(VinesprayError, ValueError):
+    """A message from outside (a ROS topic, an HTTP request body) is malformed or out of range."""

@@ -23,7 +23,7 @@ from vinespray.control.config import TaskSpaceConfig
 from vinespray.control.limits import PositionLimit, VelocityLimit, combine
 from vinespray.control.solvers import TaskStatus, make_solver
 from vinespray.control.tasks import PostureTask, SprayTask
-from vinespray.errors import SolverError
+from vinespray.errors import ConfigError, SolverError
 from vinespray.robot.kinematics import Gen3Sprayer
 
 FloatArray = NDArray[np.float64]
@@ -74,7 +74,7 @@ class TaskSpaceController:
         if dt is None:
             return self.config.dt
         if not 0.0 < dt < math.inf:
-            raise ValueError(f"dt = {dt}: the control period must be finite and > 0 s")
+            raise ConfigError(f"dt = {dt}: the control period must be finite and > 0 s")
         return dt
 
     def bounds(self, q: ArrayLike, dt: float | None = None) -> tuple[FloatArray, FloatArray]:

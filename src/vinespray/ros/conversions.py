@@ -32,6 +32,7 @@ from std_msgs.msg import (
 from visualization_msgs.msg import Marker, MarkerArray
 
 from vinespray.controller.types import Command, FloatArray, Status
+from vinespray.errors import MessageError
 from vinespray.ros.names import DIAGNOSTIC_NAME
 from vinespray.row.model import Row
 
@@ -71,12 +72,12 @@ class JointOrder:
         if names != self._names:
             missing = [j for j in self.joints if j not in names]
             if missing:
-                raise ValueError(f"joint state has no {', '.join(missing)} (has {list(names)})")
+                raise MessageError(f"joint state has no {', '.join(missing)} (has {list(names)})")
             self._index = [names.index(j) for j in self.joints]
             self._names = names
         position = msg.position
         if len(position) != len(names):
-            raise ValueError(f"joint state has {len(names)} names but {len(position)} positions")
+            raise MessageError(f"joint state has {len(names)} names but {len(position)} positions")
         return np.array([position[i] for i in self._index], dtype=float)
 
 
@@ -113,9 +114,9 @@ def joint_velocities(msg: Any, n: int) -> FloatArray:
     is not finite (a robot must not act on it)."""
     data = np.asarray(msg.data, dtype=float)
     if data.shape != (n,):
-        raise ValueError(f"joint velocity command has {data.size} values, expected {n}")
+        raise MessageError(f"joint velocity command has {data.size} values, expected {n}")
     if not np.isfinite(data).all():
-        raise ValueError("joint velocity command contains NaN or infinite values")
+        raise MessageError("joint velocity command contains NaN or infinite values")
     return data
 
 
@@ -123,7 +124,7 @@ def base_velocity(msg: Any) -> float:
     """[m/s] forward speed of a ``Twist``; ValueError if it is not finite."""
     v = float(msg.linear.x)
     if not math.isfinite(v):
-        raise ValueError(f"base velocity command is {v}")
+        raise MessageError(f"base velocity command is {v}")
     return v
 
 

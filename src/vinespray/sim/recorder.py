@@ -9,6 +9,12 @@ from __future__ import annotations
 import numpy as np
 
 from vinespray.controller.types import FloatArray
+from vinespray.errors import VinesprayError
+
+
+class RecordError(VinesprayError, ValueError):
+    """A row that does not fit the recorder's layout."""
+
 
 #: rows gathered before they are copied into the table
 _BLOCK = 256
@@ -38,7 +44,7 @@ class Recorder:
         """Add one row; ``values`` has ``self.width`` numbers in layout order (it is kept until
         the next block is stored: do not modify it)."""
         if len(values) != self.width:
-            raise ValueError(f"recorder: a row of {len(values)} values, expected {self.width}")
+            raise RecordError(f"recorder: a row of {len(values)} values, expected {self.width}")
         pending = self._pending
         pending.append(values)
         if len(pending) >= _BLOCK:
@@ -69,7 +75,7 @@ class Recorder:
         pending.clear()
         if bad:
             row, error = bad[0]
-            raise ValueError(f"recorder: row {row} dropped, a value is not a number ({error})")
+            raise RecordError(f"recorder: row {row} dropped, a value is not a number ({error})")
 
     def column(self, name: str) -> FloatArray:
         """The recorded values of ``name``: (n,) for width 1, else (n, width) (a view)."""
