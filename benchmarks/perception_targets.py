@@ -61,24 +61,11 @@ def boundary_report(true: Row, found: Row) -> dict[str, float]:
 
 def spray_on(run, row: Row, canopy_y: float) -> dict[str, float]:
     """Coverage, waste and overdose of ``run``'s spray deposited on ``row`` at ``canopy_y``."""
-    from vinespray.spray import deposit, spray_metrics
+    import dataclasses
 
-    c = run.columns
-    cfg = run.config
-    dep = deposit(
-        c["t"],
-        c["p_spray"],
-        c["d_spray"],
-        c["pump"] > 0.5,
-        row=row,
-        canopy_y=canopy_y,
-        nozzle=cfg.nozzle,
-        config=cfg.deposition,
-        reference_speed=cfg.reference.speed,
-    )
-    return spray_metrics(
-        dep, reference_speed=cfg.reference.speed, spray_width=cfg.reference.spray_width
-    ).as_dict()
+    from vinespray.report.run_report import spray_deposit
+
+    return spray_deposit(run, truth=dataclasses.replace(row, canopy_y=canopy_y))[1]
 
 
 def main() -> int:

@@ -175,9 +175,12 @@ def test_overlapping_or_touching_segments_rejected(second_start):
     b = make_segment([second_start, 3.0], [0.5, 0.5], [1.0, 1.0])
     with pytest.raises(RowError) as info:
         Row(segments=(a, b), source="r.yaml")
-    assert str(info.value) == (
-        f"r.yaml: segments[1].x[0] = {second_start}: overlaps segment 0, which ends at x = 1.8"
+    what = (
+        "touches segment 0, which ends there: merge them or leave a gap"
+        if second_start == 1.8
+        else "overlaps segment 0, which ends at x = 1.8"
     )
+    assert str(info.value) == f"r.yaml: segments[1].x[0] = {second_start}: {what}"
     assert first_overlap((a, b)) == 1
 
 

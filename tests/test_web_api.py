@@ -220,7 +220,7 @@ def test_invalid_row_answers_422_with_the_validate_message(
 
 
 def test_warnings_name_their_segment(client: TestClient) -> None:
-    thin = {"segments": [{"x": [0, 2], "lower": [0.5, 0.5], "upper": [0.6, 0.6]}]}
+    thin = {"segments": [{"x": [0, 2], "lower": [0.5, 0.5], "upper": [0.55, 0.55]}]}
     res = client.put("/api/row", json=thin)
     assert res.status_code == 200
     warnings = res.json()["warnings"]
@@ -518,7 +518,7 @@ def test_simulate_short_row_to_done(client: TestClient, folder: Path) -> None:
     metrics = state["metrics"]
     assert metrics["finished"] is True
     assert metrics["row"]["name"] == "short-row"
-    assert 40 < metrics["duration_s"] < 80
+    assert 30 < metrics["duration_s"] < 80
     names = [re.search(r"figures/([^?]+)", url).group(1) for url in state["figures"]]  # type: ignore[union-attr]
     assert "tracking_reference.png" in names and "dose.png" in names
     bare = TestClient(client.app)

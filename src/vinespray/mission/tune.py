@@ -85,23 +85,34 @@ def start_params(base: RunConfig) -> dict[str, float]:
 
 
 def trial_config(base: RunConfig, params: dict[str, float]) -> RunConfig:
-    """``base`` with the trial's MPC weights and reference; the path speed scaled by
-    ``1 / width_scale`` (the design dose stays)."""
+    """``base`` with the trial's MPC weights and reference: the stroke spacing and the edge
+    offsets scaled (a scale of 1 keeps ``base``'s own setting); the dose speed stays derived
+    from the dose, so the design dose per m^2 stays whatever the spacing (a pinned dose speed
+    is scaled by ``1 / width_scale`` to the same effect); the boundary pass's speed scaled when
+    ``base`` has the pass."""
     mpc = base.mpc.replace(
         w_track=params["w_track"],
         w_accel=(params["w_accel_base"], params["w_accel_arm"], params["w_accel_arm"]),
         w_arm_offset=params["w_arm_offset"],
     )
-    ws = params["width_scale"]
-    speed = round(base.reference.speed / ws, 6)
-    derived = reference_for_nozzle(base.nozzle, speed=speed, offset_scale=params["offset_scale"])
-    boundary = min(BOUNDARY_SPEED_SHARE * params["boundary_speed_scale"], 1.0) * speed
-    ref = dataclasses.replace(
-        derived,
-        spray_width=round(ws * base.reference.spray_width, 6),
-        boundary_speed=round(boundary, 6),
-    )
-    return base.replace(mpc=mpc, reference=ref)
+    given = base.reference_settings
+    changes: dict[str, Any] = {}
+    ws, osc = params["width_scale"], params["offset_scale"]
+    if ws != 1.0:
+        changes["spray_width"] = round(ws * base.reference.spray_width, 6)
+        if given.speed is not None:
+            changes["speed"] = round(given.speed / ws, 6)
+    if osc != 1.0:
+        derived = reference_for_nozzle(
+            base.nozzle, offset_scale=osc, boundary_pass=base.reference.boundary_pass
+        )
+        for name in ("height_offset", "end_offset", "boundary_offset", "corner_offset"):
+            changes[name] = getattr(derived, name)
+    if base.reference.boundary_pass and params["boundary_speed_scale"] != 1.0:
+        path = base.reference.path_speed
+        share = min(BOUNDARY_SPEED_SHARE * params["boundary_speed_scale"], 1.0)
+        changes["boundary_speed"] = round(share * path, 6)
+    return base.replace(mpc=mpc, reference=dataclasses.replace(given, **changes))
 
 
 @dataclass
