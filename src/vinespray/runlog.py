@@ -143,7 +143,7 @@ class StepRecorder:
         self.reference = reference
         self.source = source
         self._layout = {**COLUMNS, **(TRUE_COLUMNS if truth else {})}
-        self._rows: list[FloatArray] = []
+        self._rows: list[list[float]] = []
         self.events: list[Event] = []
         self._last: tuple[Status, str] | None = None
         self._wall0 = time.perf_counter()
@@ -170,19 +170,19 @@ class StepRecorder:
         q_meas, p_meas, v_meas = (
             (self._nan_q, math.nan, math.nan) if fb is None else (fb.q, fb.p_base, fb.v_base)
         )
-        parts: list[Any] = [
+        row = [
             t,
             self.ctl.tau,
-            q_meas,
+            *q_meas.tolist(),
             p_meas,
             v_meas,
             cmd.v_base,
-            cmd.qdot,
+            *cmd.qdot.tolist(),
             float(cmd.pump),
             cmd.status.code,
-            info.p_world_spray,
+            *info.p_world_spray.tolist(),
             info.roll,
-            info.p_star,
+            *info.p_star.tolist(),
             info.p_base_plan,
             info.p_arm_x_plan,
             float(info.mpc_solved),
@@ -192,8 +192,9 @@ class StepRecorder:
             info.manipulability,
         ]
         if "q_true" in self._layout:
-            parts += [self._nan_q if q_true is None else q_true, p_base_true, v_base_true]
-        self._rows.append(np.hstack(parts).astype(float))
+            q = self._nan_q if q_true is None else q_true
+            row += [*q.tolist(), p_base_true, v_base_true]
+        self._rows.append(row)
         if (cmd.status, cmd.reason) != self._last:
             self._last = (cmd.status, cmd.reason)
             event = Event(t, cmd.status, cmd.fault, cmd.reason)
@@ -206,7 +207,7 @@ class StepRecorder:
     ) -> RunLog:
         """The log so far, with the derived columns (:func:`derived_columns`)."""
         width = sum(self._layout.values())
-        table = np.vstack(self._rows) if self._rows else np.empty((0, width))
+        table = np.array(self._rows, dtype=float).reshape(len(self._rows), width)
         columns: dict[str, FloatArray] = {}
         start = 0
         for name, w in self._layout.items():

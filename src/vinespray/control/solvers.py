@@ -130,7 +130,7 @@ class TwoStageSolver:
                 f"task-space QP: {self.name} could not solve eq. 18: {reason}",
                 problem=problem_data(jac, v, d, lb, ub, self.w_p),
             )
-        x = np.clip(x, lb, ub)
+        x = np.minimum(np.maximum(x, lb), ub)  # (np.clip: the same, slower)
         return QPSolution(x, TaskStatus.SATURATED, iterations + more, time.perf_counter() - t0)
 
 

@@ -336,8 +336,8 @@ class SprayController:
         v_base = float(v_mid[0])
         lead = self.config.pump_lead
         # over foliage, and only while the reference runs (not while coming to rest after it)
-        pump = self._tau <= self._duration and bool(
-            self.row.contains(p[0] + lead * (v_base + v_ax), p[2] + lead * v_sz)
+        pump = self._tau <= self._duration and self.row.contains_point(
+            float(p[0] + lead * (v_base + v_ax)), float(p[2] + lead * v_sz)
         )
         return self._finish_command(now, v_base, res.qdot, pump=pump)
 
@@ -354,7 +354,7 @@ class SprayController:
         v_prev = self._v_base_cmd
         v_base = min(max(v_base, v_prev - dv, -self._v_base_max), v_prev + dv, self._v_base_max)
         # (the task-space QP keeps within them: this is the last guard)
-        qdot = np.clip(qdot, -self._qdot_max, self._qdot_max)
+        qdot = np.minimum(np.maximum(qdot, -self._qdot_max), self._qdot_max)  # (np.clip: slower)
         self._v_base_cmd = v_base
         self._qdot_cmd = qdot
         return Command(

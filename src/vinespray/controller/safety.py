@@ -114,9 +114,9 @@ class FeedbackMonitor:
             )
         if age < -FUTURE_TOLERANCE:
             return Problem(Fault.BAD_FEEDBACK, "feedback stamped in the future (clock mismatch?)")
-        outside = np.flatnonzero((q < self._q_lo) | (q > self._q_hi))
-        if outside.size:
-            j = int(outside[0])
+        outside = (q < self._q_lo) | (q > self._q_hi)
+        if outside.any():
+            j = int(np.flatnonzero(outside)[0])
             return Problem(
                 Fault.JOINT_LIMIT, f"joint {j + 1} at {q[j]:.4f} rad is outside its limits"
             )
@@ -138,7 +138,11 @@ class FeedbackMonitor:
         last = self.last_fresh
         if last is None:
             return None
-        stuck = (q == last.q) & (np.abs(qdot_commanded) > self.config.frozen_encoder_qdot)
+        same = q == last.q
+        if not same.any():  # every reading changed: nothing is frozen
+            self._same_ticks[:] = 0
+            return None
+        stuck = same & (np.abs(qdot_commanded) > self.config.frozen_encoder_qdot)
         self._same_ticks = np.where(stuck, self._same_ticks + 1, 0)
         frozen = np.flatnonzero(self._same_ticks >= self.config.frozen_encoder_ticks)
         if frozen.size == 0:

@@ -7,6 +7,7 @@ boundaries are piecewise linear in ``x``; between segments there are no vines (g
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -271,6 +272,19 @@ class Row:
         lower = np.where(gap, np.nan, np.interp(xs, x_all, lower_all))
         upper = np.where(gap, np.nan, np.interp(xs, x_all, upper_all))
         return lower, upper
+
+    def contains_point(self, x: float, z: float) -> bool:
+        """True if the one point ``(x, z)`` [m] lies inside the foliage band (boundaries
+        included): :meth:`contains` for a scalar, as the controller asks every step."""
+        i = bisect.bisect_right(self._start_list, x) - 1
+        if i < 0 or x > self.segments[i].end:
+            return False
+        seg = self.segments[i]
+        return float(np.interp(x, seg.x, seg.lower)) <= z <= float(np.interp(x, seg.x, seg.upper))
+
+    @cached_property
+    def _start_list(self) -> list[float]:
+        return [s.start for s in self.segments]
 
     def contains(self, x: ArrayLike, z: ArrayLike) -> NDArray[np.bool_]:
         """True where the point ``(x, z)`` [m] lies inside the foliage band (boundaries
