@@ -127,12 +127,12 @@ def run_sequence(config: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], int]
     (a ``RunConfig``) over the paper row on the kinematic plant, in order; and the number of
     control steps of the run."""
     from vinespray.row.io import load_row
-    from vinespray.sim.loop import build, run_closed_loop
+    from vinespray.sim.loop import build_simulation, run_closed_loop
 
     cfg = config.replace(sim=dataclasses.replace(config.sim, plant="kinematic"))
     row = load_row(ROW_FILE)
-    arm, ctl, plant = build(cfg, row)
-    mpc = ctl.mpc
+    parts, plant = build_simulation(cfg, row)
+    mpc = parts.controller.mpc
     solve = mpc.solve
     problems: list[tuple[np.ndarray, np.ndarray]] = []
 
@@ -140,8 +140,8 @@ def run_sequence(config: Any) -> tuple[list[tuple[np.ndarray, np.ndarray]], int]
         problems.append((np.array(x0, dtype=float), np.array(y_ref, dtype=float)))
         return solve(x0, y_ref, **options)
 
-    mpc.solve = recording
-    run = run_closed_loop(cfg, row, arm=arm, controller=ctl, plant=plant)
+    mpc.solve = recording  # type: ignore[method-assign]
+    run = run_closed_loop(parts, plant)
     return problems, int(run.columns["t"].size)
 
 
