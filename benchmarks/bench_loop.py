@@ -13,28 +13,18 @@ import argparse
 import dataclasses
 import logging
 import os
-import platform
 import resource
 import sys
 from pathlib import Path
 
 import numpy as np
 
+from machine import cpu_name  # benchmarks/machine.py (run as scripts)
 from vinespray.config import RunConfig
 from vinespray.row.io import load_row
 from vinespray.sim.loop import simulate
 
 ROWS = Path(__file__).resolve().parents[1] / "examples" / "rows"
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def _rss_mb() -> float:
@@ -50,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING)
     rows = ["paper_row"] if args.quick else args.rows.split(",")
     print(
-        f"# closed loop on {_cpu()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}, "
+        f"# closed loop on {cpu_name()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}, "
         f"numpy {np.__version__}"
     )
     print(

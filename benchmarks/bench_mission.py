@@ -18,28 +18,18 @@ import argparse
 import dataclasses
 import logging
 import os
-import platform
 import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from machine import cpu_name  # benchmarks/machine.py (run as scripts)
 from vinespray.mission.block import load_block
 from vinespray.mission.executors import ProcessExecutor
 from vinespray.mission.mission import run_mission, strip_run
 
 BLOCK = Path(__file__).resolve().parents[1] / "examples" / "blocks" / "block_a" / "block.yaml"
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def _load() -> str:
@@ -59,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
         block = dataclasses.replace(block, rows=block.rows[: args.rows])
     counts = [int(w) for w in args.workers.split(",")]
     print(
-        f"# mission {block.name} ({len(block.rows)} rows) on {_cpu()}, {os.cpu_count()} cores, "
+        f"# mission {block.name} ({len(block.rows)} rows) on {cpu_name()}, {os.cpu_count()} cores, "
         f"Python {sys.version.split()[0]}, numpy {np.__version__}; load average {_load()}"
     )
     print(

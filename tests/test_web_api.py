@@ -664,3 +664,15 @@ def test_vinespray_edit_refuses_bad_arguments(folder: Path, tmp_path: Path, caps
         assert "--port 70000" in capsys.readouterr().err
     finally:
         os.chdir(cwd)
+
+
+def test_edit_without_the_web_extra_is_one_line(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import sys
+
+    from vinespray.cli import main
+
+    monkeypatch.setitem(sys.modules, "uvicorn", None)
+    assert main(["edit", "--no-browser"]) == 2
+    assert "pip install 'vinespray[web]'" in capsys.readouterr().err

@@ -130,19 +130,28 @@ def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise
 
 
-def read_text(path: str | os.PathLike[str], *, what: str, error: type[Exception]) -> str:
-    """The UTF-8 text of the file ``path`` (a byte-order mark dropped); a missing, unreadable or
-    non-UTF-8 file raises ``error`` with one line naming it as ``what`` (e.g. "row file")."""
+def read_bytes(
+    path: str | os.PathLike[str], *, what: str, error: type[Exception], folder: str = ""
+) -> bytes:
+    """The bytes of the file ``path``; a missing or unreadable file raises ``error`` with one
+    line naming it as ``what`` (e.g. "row file"); ``folder`` says what a folder given instead
+    lacks (default: it is not a ``what``)."""
     source = str(path)
     try:
-        data = Path(path).read_bytes()
+        return Path(path).read_bytes()
     except FileNotFoundError:
         raise error(f"{source}: no such {what}") from None
     except IsADirectoryError:
-        raise error(f"{source}: is a folder, not a {what}") from None
+        raise error(f"{source}: {folder or f'is a folder, not a {what}'}") from None
     except OSError as exc:
         raise error(f"{source}: cannot read: {exc.strerror or exc}") from None
+
+
+def read_text(path: str | os.PathLike[str], *, what: str, error: type[Exception]) -> str:
+    """The UTF-8 text of the file ``path`` (a byte-order mark dropped); a missing, unreadable or
+    non-UTF-8 file raises ``error`` with one line naming it as ``what`` (e.g. "row file")."""
+    data = read_bytes(path, what=what, error=error)
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise error(f"{source}: byte {exc.start}: not UTF-8 text") from None
+        raise error(f"{path}: byte {exc.start}: not UTF-8 text") from None

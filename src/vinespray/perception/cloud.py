@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vinespray.errors import VinesprayError
+from vinespray.io_util import read_bytes
 
 log = logging.getLogger(__name__)
 
@@ -50,14 +51,9 @@ class CloudError(VinesprayError):
 
 
 def _read_bytes(path: Path) -> bytes:
-    try:
-        return path.read_bytes()
-    except FileNotFoundError:
-        raise CloudError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise CloudError(f"{path}: is a directory without {SCAN_CLOUD}") from None
-    except OSError as exc:
-        raise CloudError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    return read_bytes(
+        path, what="file", error=CloudError, folder=f"is a directory without {SCAN_CLOUD}"
+    )
 
 
 # ------------------------------------------------------------------------------------- text

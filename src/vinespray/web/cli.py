@@ -65,7 +65,13 @@ def _has_browser() -> bool:
 
 
 def cmd_edit(args: argparse.Namespace) -> int:
-    import uvicorn
+    try:
+        import starlette  # noqa: F401
+        import uvicorn
+    except ImportError as exc:
+        raise VinesprayError(
+            f"vinespray edit needs {exc.name}: pip install 'vinespray[web]'"
+        ) from None
 
     from vinespray.config import load_config
     from vinespray.row.io import load_row
