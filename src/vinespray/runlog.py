@@ -206,14 +206,7 @@ class StepRecorder:
         self, *, arm: Gen3Sprayer, finished: bool, extra: dict[str, Any] | None = None
     ) -> RunLog:
         """The log so far, with the derived columns (:func:`derived_columns`)."""
-        width = sum(self._layout.values())
-        table = np.array(self._rows, dtype=float).reshape(len(self._rows), width)
-        columns: dict[str, FloatArray] = {}
-        start = 0
-        for name, w in self._layout.items():
-            block = table[:, start : start + w]
-            columns[name] = block[:, 0].copy() if w == 1 else block.copy()
-            start += w
+        columns = split_columns(self._rows, self._layout)
         columns.update(derived_columns(columns, arm=arm, reference=self.reference))
         return RunLog(
             config=self.config,
@@ -226,6 +219,27 @@ class StepRecorder:
             source=self.source,
             extra=dict(extra or {}),
         )
+
+
+class RecordError(VinesprayError, ValueError):
+    """Rows that do not fit their layout."""
+
+
+def split_columns(rows: list[list[float]], layout: dict[str, int]) -> dict[str, FloatArray]:
+    """Rows of numbers, each the values of ``layout`` (name -> width) one after the other, as
+    columns: (K,) for width 1, else (K, width)."""
+    width = sum(layout.values())
+    bad = next((i for i, row in enumerate(rows) if len(row) != width), None)
+    if bad is not None:
+        raise RecordError(f"row {bad} has {len(rows[bad])} values, expected {width}")
+    table = np.array(rows, dtype=float).reshape(len(rows), width)
+    columns: dict[str, FloatArray] = {}
+    start = 0
+    for name, w in layout.items():
+        block = table[:, start : start + w]
+        columns[name] = block[:, 0].copy() if w == 1 else block.copy()
+        start += w
+    return columns
 
 
 def spray_poses(

@@ -41,8 +41,8 @@ from vinespray.ros.conversions import (
 )
 from vinespray.ros.settings import SimNodeSettings, from_params
 from vinespray.row.io import load_row
+from vinespray.runlog import split_columns
 from vinespray.sim.plants import build_plant
-from vinespray.sim.recorder import Recorder
 
 #: Columns of the robot's log, one row per step.
 SIM_LAYOUT: dict[str, int] = {
@@ -86,8 +86,7 @@ class SimNode:
         self._step_t = -math.inf  # [s] controller time of the last step message
         self._wall_cmd = math.nan  # [s] wall time the last command message arrived
         self._t = 0.0
-        capacity = int(120.0 / self.dt)
-        self.log = Recorder(SIM_LAYOUT, capacity=capacity)
+        self.log: list[list[float]] = []  # rows of SIM_LAYOUT
 
         def pub(name: str, kind: Any) -> rospy.Publisher:
             return rospy.Publisher(name, kind, queue_size=10, tcp_nodelay=True)
@@ -247,7 +246,7 @@ class SimNode:
         if not self.settings.log:
             return
         with atomic_write(self.settings.log, mode="wb") as fh:
-            np.savez(fh, **self.log.columns())  # type: ignore[arg-type]
+            np.savez(fh, **split_columns(self.log, SIM_LAYOUT))  # type: ignore[arg-type]
 
 
 def read_settings() -> SimNodeSettings:
