@@ -51,16 +51,6 @@ class Fault(enum.Enum):
     TSC_FAILED = "tsc_failed"  # the task-space QP failed
     NONFINITE_COMMAND = "nonfinite_command"  # a computed command was not finite
 
-    @property
-    def latches(self) -> bool:
-        """True if the stop holds until :meth:`SprayController.resume` is called."""
-        return self in _LATCHING
-
-
-_LATCHING = frozenset(
-    {Fault.STOP_REQUESTED, Fault.MPC_FAILED, Fault.TSC_FAILED, Fault.NONFINITE_COMMAND}
-)
-
 
 class Problem(NamedTuple):
     """A fault and its one-line reason."""
