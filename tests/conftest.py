@@ -11,9 +11,9 @@ from vinespray.controller import SprayController
 from vinespray.robot import Gen3Sprayer
 from vinespray.row.io import load_row
 from vinespray.row.model import Row
-from vinespray.sim.config import SimConfig
 from vinespray.sim.loop import build_simulation
 from vinespray.sim.plants import Plant
+from vinespray.sim_settings import SimConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ROOT / "examples" / "rows"

@@ -18,8 +18,8 @@ from vinespray.controller import Status
 from vinespray.report import bag
 from vinespray.row.io import load_row
 from vinespray.runlog import RunLog
-from vinespray.sim.config import FaultConfig
 from vinespray.sim.loop import simulate
+from vinespray.sim_settings import FaultConfig
 
 rosbags = pytest.importorskip("rosbags", reason="the bag writer needs the rosbags library")
 from rosbags.rosbag1 import Reader as Ros1Reader  # noqa: E402

@@ -15,8 +15,8 @@ from vinespray.controller import Status
 from vinespray.report.metrics import run_metrics
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog
-from vinespray.sim.config import SensorConfig, SimConfig
 from vinespray.sim.loop import simulate
+from vinespray.sim_settings import SensorConfig, SimConfig
 
 GOLDEN = Path(__file__).with_name("golden") / "short_row_kinematic.json"
 

@@ -15,7 +15,7 @@ from conftest import build
 from vinespray.config import RunConfig
 from vinespray.controller import Feedback, Status
 from vinespray.row.io import load_row
-from vinespray.sim.config import SimConfig
+from vinespray.sim_settings import SimConfig
 
 _CFG = RunConfig(sim=SimConfig(plant="kinematic"))
 _ROW = load_row(Path(__file__).resolve().with_name("data") / "short_row.yaml")

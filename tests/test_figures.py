@@ -29,8 +29,8 @@ from vinespray.report.metrics import tracking_mask
 from vinespray.report.run_report import evaluate
 from vinespray.row import Row, load_row
 from vinespray.runlog import COLUMNS, RunLog, derived_columns
-from vinespray.sim.config import SimConfig
 from vinespray.sim.loop import simulate
+from vinespray.sim_settings import SimConfig
 from vinespray.spray import Deposit
 from vinespray.spray.deposition import CanopyGrid, DepositionConfig, foliage_fraction
 

@@ -214,8 +214,8 @@ def test_a_file_a_previous_run_wrote_and_this_one_did_not_is_removed(tmp_path: P
 
 def test_writing_the_report_reports_its_progress(tmp_path: Path, short_row) -> None:
     from vinespray.report.run_report import write_run_report
-    from vinespray.sim.config import SimConfig
     from vinespray.sim.loop import simulate
+    from vinespray.sim_settings import SimConfig
 
     run = simulate(RunConfig(sim=SimConfig(plant="kinematic")), short_row)
     seen: list[float] = []

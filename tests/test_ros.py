@@ -62,8 +62,6 @@ CSV_ATOL = 2e-8  # [m, rad, rad/s, m/s]
 #: [s] wall time either node waits for the other in lockstep: long, so that a busy machine never
 #: makes a node step without the other's message (which would change the run)
 LOCKSTEP_TIMEOUT = 10.0
-#: the simulator's modules the controller node may import: the settings in RunConfig
-SIM_SETTINGS = {"vinespray.sim", "vinespray.sim.config"}
 
 
 # ------------------------------------------------------------------ pure parts (no master)
@@ -479,16 +477,13 @@ def test_report_turns_the_ros_log_into_a_full_report(
 def test_the_controller_node_imports_nothing_from_the_simulator() -> None:
     code = (
         "import sys, vinespray.ros.controller_node, vinespray.ros.runlog; "
-        "print('\\n'.join(m for m in sys.modules if m.startswith('vinespray.sim')))"
+        "print('\\n'.join(m for m in sys.modules if m == 'vinespray.sim' or m.startswith('vinespray.sim.')))"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     done = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     )
-    imported = set(done.stdout.split())
-    # vinespray.config's RunConfig holds the simulator's settings dataclass (SimConfig): plain
-    # settings, no plant, sensors or physics
-    assert imported <= SIM_SETTINGS, imported - SIM_SETTINGS
+    assert done.stdout.split() == []
 
 
 @pytest.mark.parametrize("clock", ["sim_time", "wall_time"])

@@ -24,8 +24,8 @@ from vinespray.runlog import (
     read_log,
     write_log,
 )
-from vinespray.sim.config import SimConfig
 from vinespray.sim.loop import simulate
+from vinespray.sim_settings import SimConfig
 
 
 @pytest.fixture(scope="module")

@@ -15,8 +15,8 @@ from vinespray.controller.types import Feedback
 from vinespray.report.metrics import limit_violations
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog
-from vinespray.sim.config import FaultConfig, SimConfig
 from vinespray.sim.loop import simulate
+from vinespray.sim_settings import FaultConfig, SimConfig
 
 STOPPED = (Status.STOPPING.code, Status.STOPPED.code)
 

@@ -33,7 +33,7 @@ from vinespray.mpc.config import MPCConfig
 from vinespray.reference.config import AUTO_FIELDS, ReferenceConfig
 from vinespray.robot.config import RobotConfig
 from vinespray.schema import from_mapping, to_mapping
-from vinespray.sim.config import SimConfig
+from vinespray.sim_settings import SimConfig
 from vinespray.spray.deposition import DepositionConfig
 from vinespray.spray.dose import DoseConfig, resolve_reference
 from vinespray.spray.nozzle import NozzleConfig, footprint_radius, reference_for_nozzle

@@ -49,9 +49,9 @@ from vinespray.report.run_report import spray_deposit
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog
 from vinespray.schema import from_mapping, require, to_mapping
-from vinespray.sim.config import SimConfig
 from vinespray.sim.loop import run_closed_loop, simulate
 from vinespray.sim.plants import build_plant
+from vinespray.sim_settings import SimConfig
 from vinespray.spray import (
     Deposit,
     deposit,

@@ -21,9 +21,9 @@ from vinespray.config import RunConfig
 from vinespray.controller import Command
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog, StepRecorder
-from vinespray.sim.config import FaultKind
 from vinespray.sim.plants import Plant, build_plant
 from vinespray.sim.sensors import FaultSchedule, Sensors
+from vinespray.sim_settings import FaultKind
 
 log = logging.getLogger(__name__)
 

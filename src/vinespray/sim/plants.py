@@ -18,7 +18,7 @@ from vinespray.robot import Gen3Sprayer
 
 if TYPE_CHECKING:
     from vinespray.assembly import StartState
-    from vinespray.sim.config import SimConfig
+    from vinespray.sim_settings import SimConfig
 from vinespray.robot.model import (
     ACTUATOR_NAMES,
     BASE_ACTUATOR,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from vinespray.controller.types import Feedback, FloatArray
-from vinespray.sim.config import FaultConfig, SensorConfig
+from vinespray.sim_settings import FaultConfig, SensorConfig
 
 
 class FaultSchedule:

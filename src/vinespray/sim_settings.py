@@ -1,4 +1,6 @@
-"""Settings of the simulated robot: plant, physics step, sensor imperfections and faults."""
+"""Settings of the simulated robot (the `sim:` section of a run configuration): plant, physics
+step, sensor imperfections and faults. Kept outside `vinespray.sim` so that loading a configuration
+(as the ROS controller node does for a real robot) imports nothing of the simulator."""
 
 from __future__ import annotations
 
