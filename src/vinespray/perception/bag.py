@@ -10,8 +10,7 @@ Topics (each camera ``depthK`` of the scan):
 | ``/tf`` | ``tf2_msgs/TFMessage`` | ``row`` -> ``depthK_optical`` (the frame's pose) |
 | ``/scan/cloud`` | ``sensor_msgs/PointCloud2`` | the fused cloud in ``row``, x y z float32 |
 
-Frame k is stamped ``start_time + k`` seconds. The message building and file writing reuse
-:mod:`vinespray.report.bag` (read-only).
+Frame k is stamped ``start_time + k`` seconds. Written by :func:`vinespray.bagfile.write_bag`.
 """
 
 from __future__ import annotations
@@ -24,8 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from vinespray.errors import VinesprayError
-from vinespray.report.bag import _Messages, _ns, _rosbags, _temporary
+from vinespray.bagfile import Messages, Store, write_bag
 
 ROW_FRAME = "row"
 CLOUD_TOPIC = "/scan/cloud"
@@ -40,7 +38,7 @@ def _topics(cameras: list[str]) -> dict[str, str]:
     return types
 
 
-def _image(m: _Messages, header: Any, image: NDArray[Any], encoding: str) -> Any:
+def _image(m: Messages, header: Any, image: NDArray[Any], encoding: str) -> Any:
     data = np.ascontiguousarray(image)
     if encoding == "16UC1":
         data = data.astype("<u2")
@@ -56,7 +54,7 @@ def _image(m: _Messages, header: Any, image: NDArray[Any], encoding: str) -> Any
     )
 
 
-def _camera_info(m: _Messages, header: Any, intr: dict[str, Any]) -> Any:
+def _camera_info(m: Messages, header: Any, intr: dict[str, Any]) -> Any:
     names = [f[0] for f in m.ts.fielddefs["sensor_msgs/msg/CameraInfo"][1]]
     upper = "K" in names  # ROS 1 spells the matrices D, K, R, P; ROS 2 d, k, r, p
     fx, fy, cx, cy = intr["fx"], intr["fy"], intr["cx"], intr["cy"]
@@ -76,7 +74,7 @@ def _camera_info(m: _Messages, header: Any, intr: dict[str, Any]) -> Any:
     )
 
 
-def _tf(m: _Messages, header: Any, child: str, pose: NDArray[np.float64]) -> Any:
+def _tf(m: Messages, header: Any, child: str, pose: NDArray[np.float64]) -> Any:
     qx, qy, qz, qw = Rotation.from_matrix(pose[:3, :3]).as_quat()
     tr = m.make(
         "geometry_msgs/msg/Transform",
@@ -89,7 +87,7 @@ def _tf(m: _Messages, header: Any, child: str, pose: NDArray[np.float64]) -> Any
     return m.make("tf2_msgs/msg/TFMessage", transforms=[stamped])
 
 
-def _cloud(m: _Messages, header: Any, points: NDArray[np.float64]) -> Any:
+def _cloud(m: Messages, header: Any, points: NDArray[np.float64]) -> Any:
     pts = np.ascontiguousarray(points, dtype="<f4")
     fields = [
         m.make("sensor_msgs/msg/PointField", name=n, offset=4 * i, datatype=7, count=1)
@@ -113,7 +111,7 @@ def scan_messages(
     frames: list[Any],
     cloud: NDArray[np.float64],
     intrinsics: dict[str, Any],
-    m: _Messages,
+    m: Messages,
     *,
     start_time: float = 0.0,
 ) -> list[tuple[str, float, Any]]:
@@ -134,17 +132,9 @@ def scan_messages(
     return out
 
 
-def _with_tf(typestore: Any) -> Any:
-    """``typestore`` with ``tf2_msgs/msg/TFMessage`` (rosbags' ROS 1 store lacks it)."""
-    if "tf2_msgs/msg/TFMessage" not in typestore.fielddefs:
-        from rosbags.typesys import get_types_from_msg
-
-        typestore.register(
-            get_types_from_msg(
-                "geometry_msgs/TransformStamped[] transforms", "tf2_msgs/msg/TFMessage"
-            )
-        )
-    return typestore
+_TF_MESSAGE = {  # rosbags' ROS 1 type store lacks it
+    "tf2_msgs/msg/TFMessage": "geometry_msgs/TransformStamped[] transforms"
+}
 
 
 def write_scan_bags(
@@ -156,40 +146,20 @@ def write_scan_bags(
     start_time: float = 0.0,
 ) -> list[Path]:
     """Write ``out_dir/scan.bag`` (ROS 1) and ``out_dir/scan.mcap`` (ROS 2 Humble, CDR)."""
-    rb = _rosbags()
     out = Path(out_dir)
-    cameras = sorted({f.camera for f in frames})
-    types = _topics(cameras)
-    paths = []
-    # ROS 1 bag
-    m1 = _Messages(_with_tf(rb.typesys.get_typestore(rb.typesys.Stores.ROS1_NOETIC)))
-    target = out / "scan.bag"
-    with _temporary(target) as tmp:
-        with rb.rosbag1.Writer(tmp) as writer:
-            conns = {t: writer.add_connection(t, k, typestore=m1.ts) for t, k in types.items()}
-            for topic, t, msg in scan_messages(
-                frames, cloud, intrinsics, m1, start_time=start_time
-            ):
-                writer.write(conns[topic], _ns(t), m1.ts.serialize_ros1(msg, types[topic]))
-        os.replace(tmp, target)
-    paths.append(target)
-    # MCAP
-    m2 = _Messages(_with_tf(rb.typesys.get_typestore(rb.typesys.Stores.ROS2_HUMBLE)))
-    target = out / "scan.mcap"
-    with _temporary(target) as tmp:
-        storage = rb.rosbag2.StoragePlugin.MCAP
-        with rb.rosbag2.Writer(tmp, version=9, storage_plugin=storage) as writer:
-            conns = {t: writer.add_connection(t, k, typestore=m2.ts) for t, k in types.items()}
-            for topic, t, msg in scan_messages(
-                frames, cloud, intrinsics, m2, start_time=start_time
-            ):
-                writer.write(conns[topic], _ns(t), bytes(m2.ts.serialize_cdr(msg, types[topic])))
-        files = list(tmp.glob("*.mcap"))
-        if len(files) != 1:
-            raise VinesprayError(f"{target}: the MCAP writer made {len(files)} files, expected 1")
-        os.replace(files[0], target)
-    paths.append(target)
-    return paths
+    types = _topics(sorted({f.camera for f in frames}))
+    files: tuple[tuple[str, Store], ...] = (("scan.bag", "ros1"), ("scan.mcap", "ros2"))
+    return [
+        write_bag(
+            out / name,
+            store=store,
+            types=types,
+            messages=lambda m: scan_messages(frames, cloud, intrinsics, m, start_time=start_time),
+            compression="none",
+            extra_types=_TF_MESSAGE,
+        )
+        for name, store in files
+    ]
 
 
 __all__ = ["CLOUD_TOPIC", "ROW_FRAME", "scan_messages", "write_scan_bags"]

@@ -37,27 +37,23 @@ horizon (``mpc.horizon`` x ``mpc.dt``), marked ``frame_id`` ``odom`` like the re
 
 The files are compressed: the ROS 1 bag in bz2 chunks (``compression="lz4"`` writes faster and
 larger files, which Debian's ``rosbag`` reads with ``python3-roslz4``), the MCAP file in zstd
-chunks. Written with the ``rosbags`` library (no ROS installation needed); this module never
-imports rospy. Files are written to a temporary name and renamed, so none is ever left
-half-written.
+chunks. Written by :func:`vinespray.bagfile.write_bag` (rosbags; no ROS installation needed,
+never rospy), atomically.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import os
-import shutil
-import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from vinespray.bagfile import Compression, Messages, write_bag
 from vinespray.controller.types import FloatArray, Status
-from vinespray.errors import VinesprayError
 from vinespray.ros import names
 from vinespray.runlog import RunLog
 
@@ -69,85 +65,9 @@ POINT_RATE = 10.0  # [Hz] rate of the spray position, target and reference point
 REFERENCE_SAMPLE = 0.05  # [s] reference time between the reference path's points
 #: One MPC plan: its time [s] (run time, as the log's ``t``) and its (M, 2) world [x, z] [m].
 Plan = tuple[float, FloatArray]
-Compression = Literal["lz4", "bz2", "none"]
 IntArray = npt.NDArray[np.intp]
 
 _LEVELS = {"running": 0, "finished": 0, "degraded": 1, "stopping": 2, "stopped": 2}
-_DTYPES = {
-    "bool": np.bool_,
-    "byte": np.uint8,
-    "char": np.uint8,
-    "int8": np.int8,
-    "uint8": np.uint8,
-    "int16": np.int16,
-    "uint16": np.uint16,
-    "int32": np.int32,
-    "uint32": np.uint32,
-    "int64": np.int64,
-    "uint64": np.uint64,
-    "float32": np.float32,
-    "float64": np.float64,
-}
-
-
-def _rosbags() -> Any:
-    try:
-        import rosbags.rosbag1
-        import rosbags.rosbag2
-        import rosbags.typesys
-    except ImportError as exc:
-        raise VinesprayError(
-            f"writing bags needs the rosbags library ({exc}): pip install 'rosbags>=0.11,<0.12'"
-        ) from None
-    return rosbags
-
-
-class _Messages:
-    """Builds messages of one rosbags type store; fields not given take their zero value.
-
-    The zero values are made once per type and shared between messages (nothing here changes a
-    message after making it)."""
-
-    def __init__(self, typestore: Any) -> None:
-        self.ts = typestore
-        self._defaults: dict[str, dict[str, Any]] = {}
-
-    def make(self, msgtype: str, **given: Any) -> Any:
-        """A ``msgtype`` message (e.g. ``"std_msgs/msg/Bool"``) with the ``given`` fields."""
-        defaults = self._defaults.get(msgtype)
-        if defaults is None:
-            fields = self.ts.fielddefs[msgtype][1]
-            defaults = self._defaults[msgtype] = {name: self._zero(kind) for name, kind in fields}
-        return self.ts.types[msgtype](**{**defaults, **given})
-
-    def _zero(self, kind: tuple[int, Any]) -> Any:
-        node, spec = kind
-        if node == 1:  # BASE: (type, string bound)
-            base = spec[0]
-            if base == "string":
-                return ""
-            return False if base == "bool" else _DTYPES[base](0).item()
-        if node == 2:  # NAME: a nested message
-            return self.make(spec)
-        sub, count = spec  # ARRAY (3) of fixed length, SEQUENCE (4) of any length
-        if sub[0] == 1 and sub[1][0] in _DTYPES:
-            return np.zeros(count if node == 3 else 0, dtype=_DTYPES[sub[1][0]])
-        return [self._zero(sub) for _ in range(count)] if node == 3 else []
-
-    def header(self, t: float, frame_id: str = "") -> Any:
-        sec, nanosec = divmod(_ns(t), 1_000_000_000)
-        stamp = self.make("builtin_interfaces/msg/Time", sec=sec, nanosec=nanosec)
-        return self.make("std_msgs/msg/Header", stamp=stamp, frame_id=frame_id)
-
-    def point(self, x: float, y: float, z: float) -> Any:
-        return self.make("geometry_msgs/msg/Point", x=float(x), y=float(y), z=float(z))
-
-    def pose(self, x: float, y: float, z: float) -> Any:
-        unit = self.make("geometry_msgs/msg/Quaternion", w=1.0)
-        return self.make("geometry_msgs/msg/Pose", position=self.point(x, y, z), orientation=unit)
-
-    def vector(self, x: float) -> Any:
-        return self.make("geometry_msgs/msg/Vector3", x=float(x))
 
 
 def _topic(name: str) -> str:
@@ -184,7 +104,7 @@ _POINTS = (
 )
 
 
-def _path(m: _Messages, t: float, xz: FloatArray, y: float) -> Any:
+def _path(m: Messages, t: float, xz: FloatArray, y: float) -> Any:
     header = m.header(t, names.ODOM_FRAME)
     poses = [
         m.make("geometry_msgs/msg/PoseStamped", header=header, pose=m.pose(x, y, z))
@@ -193,7 +113,7 @@ def _path(m: _Messages, t: float, xz: FloatArray, y: float) -> Any:
     return m.make("nav_msgs/msg/Path", header=header, poses=poses)
 
 
-def _static_messages(run: RunLog, m: _Messages, t0: float) -> Iterator[tuple[str, Any]]:
+def _static_messages(run: RunLog, m: Messages, t0: float) -> Iterator[tuple[str, Any]]:
     """The reference path and the foliage band outlines, once."""
     y = run.config.robot.canopy_y
     ref = run.reference
@@ -223,7 +143,7 @@ def _static_messages(run: RunLog, m: _Messages, t0: float) -> Iterator[tuple[str
     yield _topic(names.FOLIAGE), m.make("visualization_msgs/msg/MarkerArray", markers=markers)
 
 
-def _status_message(m: _Messages, header: Any, status: str, reason: str, tau: float) -> Any:
+def _status_message(m: Messages, header: Any, status: str, reason: str, tau: float) -> Any:
     kv = "diagnostic_msgs/msg/KeyValue"
     entry = m.make(
         "diagnostic_msgs/msg/DiagnosticStatus",
@@ -279,7 +199,7 @@ def _samples(t: FloatArray, rate: float) -> IntArray:
 
 def run_messages(
     run: RunLog,
-    m: _Messages,
+    m: Messages,
     *,
     start_time: float = 0.0,
     status_rate: float = STATUS_RATE,
@@ -381,10 +301,6 @@ def run_messages(
             yield _topic(names.DIAGNOSTICS), t, _status_message(m, header, *now, float(c["tau"][k]))
 
 
-def _ns(t: float) -> int:
-    return max(round(t * 1e9), 0)
-
-
 def _progress(
     run: RunLog, progress: Callable[[float], None] | None, lo: float, hi: float, start_time: float
 ) -> Callable[[float], None]:
@@ -418,24 +334,14 @@ def write_ros1_bag(
     """Write the run as a ROS 1 bag at ``path`` (atomically; chunks compressed with
     ``compression``), stamped ``start_time`` [s] + the run's time; ``progress(fraction)`` follows
     the writing; ``rates`` go to :func:`run_messages`. Returns the path."""
-    rb = _rosbags()
-    m = _Messages(rb.typesys.get_typestore(rb.typesys.Stores.ROS1_NOETIC))
-    target = Path(path)
-    say = _progress(run, progress, 0.0, 1.0, start_time)
-    with _temporary(target) as tmp:
-        writer = rb.rosbag1.Writer(tmp)
-        if compression != "none":
-            writer.set_compression(writer.CompressionFormat[compression.upper()])
-        with writer:
-            conns = {
-                topic: writer.add_connection(topic, kind, typestore=m.ts)
-                for topic, kind in TYPES.items()
-            }
-            for topic, t, msg in run_messages(run, m, start_time=start_time, **rates):
-                writer.write(conns[topic], _ns(t), m.ts.serialize_ros1(msg, TYPES[topic]))
-                say(t)
-        os.replace(tmp, target)
-    return target
+    return write_bag(
+        path,
+        store="ros1",
+        types=TYPES,
+        messages=lambda m: run_messages(run, m, start_time=start_time, **rates),
+        compression=compression,
+        on_message=_progress(run, progress, 0.0, 1.0, start_time),
+    )
 
 
 def write_mcap(
@@ -451,47 +357,14 @@ def write_mcap(
     chunks with ``compression``), atomically, stamped ``start_time`` [s] + the run's time;
     ``progress(fraction)`` follows the writing; ``rates`` go to :func:`run_messages`. Returns
     the path."""
-    rb = _rosbags()
-    m = _Messages(rb.typesys.get_typestore(rb.typesys.Stores.ROS2_HUMBLE))
-    target = Path(path)
-    say = _progress(run, progress, 0.0, 1.0, start_time)
-    with _temporary(target) as tmp:
-        storage = rb.rosbag2.StoragePlugin.MCAP
-        writer = rb.rosbag2.Writer(tmp, version=9, storage_plugin=storage)
-        if compression:  # MCAP's own chunk compression (zstd)
-            writer.set_compression(
-                rb.rosbag2.enums.CompressionMode.STORAGE, rb.rosbag2.enums.CompressionFormat.ZSTD
-            )
-        with writer:
-            conns = {
-                topic: writer.add_connection(topic, kind, typestore=m.ts)
-                for topic, kind in TYPES.items()
-            }
-            for topic, t, msg in run_messages(run, m, start_time=start_time, **rates):
-                writer.write(conns[topic], _ns(t), bytes(m.ts.serialize_cdr(msg, TYPES[topic])))
-                say(t)
-        files = list(tmp.glob("*.mcap"))
-        if len(files) != 1:
-            raise VinesprayError(f"{target}: the MCAP writer made {len(files)} files, expected 1")
-        os.replace(files[0], target)
-    return target
-
-
-class _temporary:
-    """A fresh temporary name beside ``target`` (removed afterwards, whatever it became)."""
-
-    def __init__(self, target: Path) -> None:
-        self.target = target
-
-    def __enter__(self) -> Path:
-        self.target.parent.mkdir(parents=True, exist_ok=True)
-        self._dir = Path(
-            tempfile.mkdtemp(prefix=f".{self.target.name}.", suffix=".tmp", dir=self.target.parent)
-        )
-        return self._dir / self.target.name
-
-    def __exit__(self, *exc: object) -> None:
-        shutil.rmtree(self._dir, ignore_errors=True)
+    return write_bag(
+        path,
+        store="ros2",
+        types=TYPES,
+        messages=lambda m: run_messages(run, m, start_time=start_time, **rates),
+        compression="bz2" if compression else "none",
+        on_message=_progress(run, progress, 0.0, 1.0, start_time),
+    )
 
 
 def write_bags(
