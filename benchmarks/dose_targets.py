@@ -1,0 +1,224 @@
+"""Issue 14's targets, measured: every bundled row and generated rows nobody tuned on.
+
+Each row is sprayed in simulation with the default settings (``RunConfig()``, the physics plant
+unless ``--plant kinematic``) and judged against the issue's targets:
+
+- row time <= 0.65x the previous defaults' (the boundary pass at constant speed, README of
+  commit 21dfb83: known for the bundled rows only);
+- coverage >= 99 %, waste <= 10 % (<= 12 % on rows of small vines, 0.6-0.8 m long), overdose
+  <= 2 %, dose CV <= 0.20;
+- tracking against p_S* <= 1.5 mm RMS and <= 6 mm max;
+- the base never drives backwards (its slowest speed >= -1 mm/s while the row runs), the spray
+  frame never faster than the cap (``reference.max_speed``, 0.5 m/s; true 3-D speed, central
+  differences at the control rate, 1 mm/s tolerance), no joint, base or valve limit exceeded
+  (the valve: samples where the flow the dose needs is above the valve's top, 100 % of rated).
+
+Generated rows (seeded, written to ``--work`` so that a run can be repeated with
+``vinespray run``): ``small_vines_*`` (vines 0.6-0.8 m long with the thin, low bands of young
+vines), and one row each of the block generator's canopies (``examples/blocks/block_a/
+make_block.py``: ``young``, ``gappy``, ``vigorous``), 10 m long, other seeds than block_a's.
+
+Run: ``PYTHONPATH=src python benchmarks/dose_targets.py [--rows NAME_OR_FILE ...]
+[--plant physics|kinematic] [--work DIR]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+from vinespray.row import Row, load_row, save_row
+
+ROOT = Path(__file__).resolve().parents[1]
+BUNDLED = ROOT / "examples" / "rows"
+#: [s] the previous defaults' row times (README of commit 21dfb83, physics plant)
+PREVIOUS_ROW_TIME_S = {"paper_row": 348.9, "demo_row": 99.3, "long_row_50m": 911.6}
+TIME_RATIO = 0.65
+SMALL_VINE_WASTE = 0.12
+WASTE = 0.10
+#: generated rows: name -> (canopy, seed, length [m])
+GENERATED = {
+    "small_vines_a": ("small", 101, 8.0),
+    "small_vines_b": ("small", 202, 8.0),
+    "young_c": ("young", 303, 10.0),
+    "gappy_d": ("gappy", 404, 10.0),
+    "vigorous_e": ("vigorous", 505, 10.0),
+}
+
+
+def _block_generator() -> ModuleType:
+    path = ROOT / "examples" / "blocks" / "block_a" / "make_block.py"
+    spec = importlib.util.spec_from_file_location("make_block", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def small_vines(rng: np.random.Generator, length: float) -> list[tuple[float, float]]:
+    """``(start, end)`` [m] of vines 0.6-0.8 m long, 0.6-1.2 m apart, over ``length`` [m]."""
+    out = []
+    x0 = round(rng.uniform(0.3, 0.6), 2)
+    while x0 + 0.8 <= length:
+        end = round(x0 + rng.uniform(0.6, 0.8), 2)
+        out.append((x0, end))
+        x0 = round(end + rng.uniform(0.6, 1.2), 2)
+    return out
+
+
+def generated_row(name: str) -> Row:
+    """The generated row ``name`` (a key of :data:`GENERATED`), deterministic."""
+    canopy, seed, length = GENERATED[name]
+    gen = _block_generator()
+    rng = np.random.default_rng(seed)
+    if canopy == "small":
+        row = gen.make_side(rng, small_vines(rng, length), "young")
+    else:
+        row = gen.make_side(rng, gen._vines(rng, length, canopy), canopy)
+    return Row(segments=row.segments, name=f"{name} ({canopy}, generated, seed {seed})")
+
+
+@dataclass(frozen=True)
+class Target:
+    label: str
+    fmt: Callable[[float], str]
+    ok: Callable[[float], bool]
+
+
+def measure(row: Row, *, plant: str) -> dict[str, float]:
+    """One default run of ``row`` on ``plant`` and the numbers the targets judge."""
+    from vinespray.config import RunConfig
+    from vinespray.report.metrics import tracking_mask
+    from vinespray.report.run_report import evaluate
+    from vinespray.sim.config import SimConfig
+    from vinespray.sim.loop import simulate
+
+    config = RunConfig(sim=SimConfig(plant=plant))
+    t0 = time.perf_counter()
+    run = simulate(config, row)
+    wall = time.perf_counter() - t0
+    metrics, _ = evaluate(run)
+    c = run.columns
+    t = c["t"]
+    mask = tracking_mask(run)
+    v_base = run.best("v_base")
+    p = run.best("p_spray")
+    speed = np.linalg.norm(np.gradient(p, t, axis=0), axis=1)
+    # the valve: the flow the dose needs along the strokes (DepositionConfig.flow_follows)
+    ref, dep = config.reference, config.deposition
+    v = np.gradient(p[:, [0, 2]], t, axis=0)
+    along = np.linalg.norm(v, axis=1) if dep.flow_follows == "path" else np.abs(v[:, 1])
+    need = along / ref.speed
+    pump = c["pump"] > 0.5
+    spray, track = metrics["spray"], metrics["tracking_mm"]["vs_optimal"]
+    return {
+        "finished": float(run.finished),
+        "row_time": metrics["duration_s"],
+        "coverage": spray["coverage"],
+        "waste": spray["waste"],
+        "overdose": spray["overdose"],
+        "cv": spray["uniformity_cv"],
+        "rms": track["rms"]["total"],
+        "max": track["max"]["total"],
+        "min_base": float(v_base[mask].min()) if mask.any() else 0.0,
+        "max_spray": float(speed.max()),
+        "cap": ref.max_speed,
+        "violations": float(
+            sum(metrics["limits"].values()) + int((need[pump] > dep.max_flow_scale + 1e-9).sum())
+        ),
+        "wall": wall,
+    }
+
+
+def targets(name: str, cap: float) -> dict[str, Target]:
+    waste = SMALL_VINE_WASTE if name.startswith("small_vines") else WASTE
+
+    def pct(v: float) -> str:
+        return f"{100 * v:.1f} %"
+
+    return {
+        "coverage": Target("coverage", pct, lambda v: v >= 0.99),
+        "waste": Target(f"waste<={100 * waste:.0f}%", pct, lambda v: v <= waste),
+        "overdose": Target("overdose", pct, lambda v: v <= 0.02),
+        "cv": Target("CV", lambda v: f"{v:.3f}", lambda v: v <= 0.20),
+        "rms": Target("RMS mm", lambda v: f"{v:.2f}", lambda v: v <= 1.5),
+        "max": Target("max mm", lambda v: f"{v:.2f}", lambda v: v <= 6.0),
+        "min_base": Target("min base", lambda v: f"{v:.3f}", lambda v: v >= -1e-3),
+        "max_spray": Target("max spray", lambda v: f"{v:.3f}", lambda v: v <= cap + 1e-3),
+        "violations": Target("limits", lambda v: f"{v:.0f}", lambda v: v == 0),
+    }
+
+
+def rows_from(names: list[str], work: Path) -> list[tuple[str, Row]]:
+    """``(name, row)`` for each name: a bundled row's stem, a generated row's name, a row file,
+    or ``bundled`` / ``generated`` for all of them."""
+    out: list[tuple[str, Row]] = []
+    for name in names:
+        if name == "bundled":
+            out += [(p.stem, load_row(p)) for p in sorted(BUNDLED.glob("*.yaml"))]
+        elif name == "generated":
+            out += rows_from(list(GENERATED), work)
+        elif name in GENERATED:
+            row = generated_row(name)
+            work.mkdir(parents=True, exist_ok=True)
+            save_row(row, work / f"{name}.yaml", comment="Generated by benchmarks/dose_targets.py")
+            out.append((name, row))
+        elif (BUNDLED / f"{name}.yaml").is_file():
+            out.append((name, load_row(BUNDLED / f"{name}.yaml")))
+        else:
+            out.append((Path(name).stem, load_row(name)))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--rows",
+        nargs="+",
+        default=["bundled", "generated"],
+        help="bundled row names, generated row names, row files, 'bundled' or 'generated'",
+    )
+    ap.add_argument("--plant", choices=("physics", "kinematic"), default="physics")
+    ap.add_argument("--work", type=Path, default=Path("out/dose-targets"))
+    args = ap.parse_args(argv)
+    rows = rows_from(args.rows, args.work)
+    header = "| row | row time [s] (x prev) | " + " | ".join(
+        t.label for t in targets("", 0.5).values()
+    )
+    print(f"plant: {args.plant}, default settings\n")
+    print(header + " |")
+    print("|---" * (header.count("|")) + "|")
+    failed = 0
+    for name, row in rows:
+        m = measure(row, plant=args.plant)
+        prev = PREVIOUS_ROW_TIME_S.get(name)
+        cells = [name]
+        if prev is None:
+            cells.append(f"{m['row_time']:.1f}")
+        else:
+            ratio = m["row_time"] / prev
+            ok = ratio <= TIME_RATIO
+            failed += not ok
+            cells.append(f"{m['row_time']:.1f} ({ratio:.2f}x) {'PASS' if ok else 'FAIL'}")
+        for key, target in targets(name, m["cap"]).items():
+            ok = target.ok(m[key])
+            failed += not ok
+            cells.append(f"{target.fmt(m[key])} {'PASS' if ok else 'FAIL'}")
+        if not m["finished"]:
+            failed += 1
+            cells[0] += " (NOT finished)"
+        print("| " + " | ".join(cells) + " |", flush=True)
+    print(f"\n{failed} target(s) missed" if failed else "\nevery target met")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
