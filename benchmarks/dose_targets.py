@@ -13,6 +13,11 @@ unless ``--plant kinematic``) and judged against the issue's targets:
   differences at the control rate, 1 mm/s tolerance), no joint, base or valve limit exceeded
   (the valve: samples where the flow the dose needs is above the valve's top, 100 % of rated).
 
+Beside the targets, for information: the least waste any path of the nozzle could reach on the
+row (:func:`vinespray.spray.floor.waste_floor`), the waste of the same run had the nozzle's axis
+been held on the canopy's normal (the arm pitches it with the height: the 99th percentile of
+that pitch is printed too), recomputed from the run's spray-frame positions.
+
 Generated rows (seeded, written to ``--work`` so that a run can be repeated with
 ``vinespray run``): ``small_vines_*`` (vines 0.6-0.8 m long with the thin, low bands of young
 vines), and one row each of the block generator's canopies (``examples/blocks/block_a/
@@ -100,6 +105,7 @@ def measure(row: Row, *, plant: str) -> dict[str, float]:
     from vinespray.report.run_report import evaluate
     from vinespray.sim.config import SimConfig
     from vinespray.sim.loop import simulate
+    from vinespray.spray import deposit, spray_metrics, waste_floor
 
     config = RunConfig(sim=SimConfig(plant=plant))
     t0 = time.perf_counter()
@@ -119,7 +125,30 @@ def measure(row: Row, *, plant: str) -> dict[str, float]:
     need = along / ref.speed
     pump = c["pump"] > 0.5
     spray, track = metrics["spray"], metrics["tracking_mm"]["vs_optimal"]
+    # the same run's spray with the nozzle's axis on the canopy's normal (the arm pitches it
+    # with the height today: the part of the waste that holding the pitch would save)
+    d = run.best("d_spray")
+    normal = np.zeros_like(d)
+    normal[:, 1] = np.sign(np.median(d[:, 1]))
+    dep_normal = deposit(
+        t,
+        p,
+        normal,
+        pump,
+        row=row,
+        canopy_y=config.robot.canopy_y,
+        nozzle=config.nozzle,
+        config=dep,
+        reference_speed=ref.speed,
+    )
+    normal_waste = spray_metrics(
+        dep_normal, reference_speed=ref.speed, spray_width=ref.spray_width
+    ).waste
+    pitch = np.degrees(np.arcsin(np.clip(np.abs(d[pump, 2]), 0.0, 1.0)))
     return {
+        "floor": waste_floor(row, config.nozzle),
+        "normal_waste": normal_waste,
+        "pitch_p99": float(np.percentile(pitch, 99)) if pitch.size else 0.0,
         "finished": float(run.finished),
         "row_time": metrics["duration_s"],
         "coverage": spray["coverage"],
@@ -146,7 +175,7 @@ def targets(name: str, cap: float) -> dict[str, Target]:
 
     return {
         "coverage": Target("coverage", pct, lambda v: v >= 0.99),
-        "waste": Target(f"waste<={100 * waste:.0f}%", pct, lambda v: v <= waste),
+        "waste": Target("waste (<= 10 %; small vines <= 12 %)", pct, lambda v: v <= waste),
         "overdose": Target("overdose", pct, lambda v: v <= 0.02),
         "cv": Target("CV", lambda v: f"{v:.3f}", lambda v: v <= 0.20),
         "rms": Target("RMS mm", lambda v: f"{v:.2f}", lambda v: v <= 1.5),
@@ -190,8 +219,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", type=Path, default=Path("out/dose-targets"))
     args = ap.parse_args(argv)
     rows = rows_from(args.rows, args.work)
-    header = "| row | row time [s] (x prev) | " + " | ".join(
-        t.label for t in targets("", 0.5).values()
+    header = (
+        "| row | row time [s] (x prev) | "
+        + " | ".join(t.label for t in targets("", 0.5).values())
+        + " | waste floor / nozzle on the normal / pitch p99 [deg]"
     )
     print(f"plant: {args.plant}, default settings\n")
     print(header + " |")
@@ -212,6 +243,9 @@ def main(argv: list[str] | None = None) -> int:
             ok = target.ok(m[key])
             failed += not ok
             cells.append(f"{target.fmt(m[key])} {'PASS' if ok else 'FAIL'}")
+        cells.append(
+            f"{100 * m['floor']:.1f} % / {100 * m['normal_waste']:.1f} % / {m['pitch_p99']:.0f}"
+        )
         if not m["finished"]:
             failed += 1
             cells[0] += " (NOT finished)"

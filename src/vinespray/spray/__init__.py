@@ -21,6 +21,7 @@ from vinespray.spray.deposition import (
     foliage_fraction,
 )
 from vinespray.spray.dose import DoseConfig, resolve_reference
+from vinespray.spray.floor import edge_spill_floor, foliage_perimeter, waste_floor
 from vinespray.spray.flow import SprayInputError, modulated_flow, nozzle_flow
 from vinespray.spray.metrics import SprayMetrics, nominal_dose, spray_metrics
 from vinespray.spray.nozzle import (
@@ -42,7 +43,9 @@ __all__ = [
     "SprayMetrics",
     "agronomic_metrics",
     "deposit",
+    "edge_spill_floor",
     "foliage_fraction",
+    "foliage_perimeter",
     "footprint_radius",
     "modulated_flow",
     "nominal_dose",
@@ -53,4 +56,5 @@ __all__ = [
     "spray_metrics",
     "spray_width_for_overlap",
     "stroke_cv",
+    "waste_floor",
 ]
