@@ -134,6 +134,10 @@ def ground_l_per_ha(liquid_l: float, *, row_length_m: float, row_spacing_m: floa
 #: on the bundled rows (kinematic plant, flow following the strokes) for coverage >= 99 % at the
 #: least waste. The ends take the larger offset: between two turnarounds on the same side the
 #: upper and lower edges get only the fading ends of two strokes, the segment ends a whole stroke.
+#: The end offset where the summed pass profiles lay exactly 0.5x at the segment's end is 0.343 R
+#: (1.14x this one); with it the bundled rows waste 0.3-0.4 points less, but rows of small vines
+#: fall to 98.5 % coverage (their ends are a larger share of their outline), so 0.3 R stays. How
+#: low waste can go at all: :mod:`vinespray.spray.floor`.
 STROKE_OFFSETS_PER_RADIUS = {"height_offset": 0.18, "end_offset": 0.3}
 
 

@@ -45,6 +45,22 @@ Defaults and where they come from
   60 hollow-cone nozzle models at 5 bar; assumed shape parameters, not measured) evens out only
   with strokes at most 0.55 R apart (0.11 m, :func:`spray_width_for_overlap`), which makes the
   path 1.3x as long as the default's.
+- Waste and its floor: what is not laid on the foliage is the footprint's spill past the
+  foliage's edges, so the waste of a row is about ``s P / (A + s P)`` (``P`` the foliage's
+  perimeter, ``A`` its area, ``s`` the spill per metre of edge). No path can spill less than
+  :func:`vinespray.spray.floor.edge_spill_floor`: 0.014 m per metre of edge for this nozzle at
+  coverage (0.5x) and no overdose (2x) everywhere, i.e. 4-5 % waste on the bundled rows and
+  10-11 % on rows of small vines (0.6-0.8 m long, thin bands: ``P / A`` about 8 /m against
+  3-3.6 /m). The lawnmower, whose turnarounds run along each edge on every other stroke interval
+  only, spills about twice that (``benchmarks/dose_targets.py`` prints both per row). Measured
+  on the bundled rows and generated ones (kinematic plant): turning the strokes further inside
+  (1.15x the offsets), a smaller nozzle (a lower valve floor on the turnarounds), flow scaled by
+  the footprint's on-foliage share, offsets that follow the arm's pitch, or strokes running to
+  the corners each buy waste with coverage (on the bundled rows about 2 waste points per
+  coverage point from the height offset, up to 8 from the end offset; on small vines about 1),
+  and the rows of small vines have no coverage to give (99.1-99.4 % with these defaults). The arm
+  pitches the nozzle with the height (-15 deg at 0.5 m to +45 deg at 1.7 m: the task space holds
+  position and roll), which adds 0.4-1.0 waste points at no coverage gain.
 - ``spray_distance = 0.35 m``: the spray frame of the paper's robot lies 0.35 m from the nozzle
   along the spray direction (``vinespray.robot.SprayerConfig``); the 60 deg cone then wets a disc
   of 0.40 m diameter on the canopy. A run configuration requires both to agree.
