@@ -16,7 +16,7 @@ unless ``--plant kinematic``) and judged against the issue's targets:
 Beside the targets, for information: the least waste any path of the nozzle could reach on the
 row (:func:`vinespray.spray.floor.waste_floor`), the waste of the same run had the nozzle's axis
 been held on the canopy's normal (the arm pitches it with the height: the 99th percentile of
-that pitch is printed too), recomputed from the run's spray-frame positions.
+the pitch's size is printed too), recomputed from the run's spray-frame positions.
 
 Generated rows (seeded, written to ``--work`` so that a run can be repeated with
 ``vinespray run``): ``small_vines_*`` (vines 0.6-0.8 m long with the thin, low bands of young
@@ -108,9 +108,7 @@ def measure(row: Row, *, plant: str) -> dict[str, float]:
     from vinespray.spray import deposit, spray_metrics, waste_floor
 
     config = RunConfig(sim=SimConfig(plant=plant))
-    t0 = time.perf_counter()
     run = simulate(config, row)
-    wall = time.perf_counter() - t0
     metrics, _ = evaluate(run)
     c = run.columns
     t = c["t"]
@@ -163,7 +161,6 @@ def measure(row: Row, *, plant: str) -> dict[str, float]:
         "violations": float(
             sum(metrics["limits"].values()) + int((need[pump] > dep.max_flow_scale + 1e-9).sum())
         ),
-        "wall": wall,
     }
 
 
@@ -219,10 +216,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--work", type=Path, default=Path("out/dose-targets"))
     args = ap.parse_args(argv)
     rows = rows_from(args.rows, args.work)
+    started = time.perf_counter()
     header = (
         "| row | row time [s] (x prev) | "
         + " | ".join(t.label for t in targets("", 0.5).values())
-        + " | waste floor / nozzle on the normal / pitch p99 [deg]"
+        + " | waste floor / nozzle on the normal / |pitch| p99 [deg]"
     )
     print(f"plant: {args.plant}, default settings\n")
     print(header + " |")
@@ -251,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
             cells[0] += " (NOT finished)"
         print("| " + " | ".join(cells) + " |", flush=True)
     print(f"\n{failed} target(s) missed" if failed else "\nevery target met")
+    print(f"({len(rows)} rows in {time.perf_counter() - started:.0f} s wall clock)")
     return 1 if failed else 0
 
 
