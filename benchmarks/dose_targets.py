@@ -220,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     header = (
         "| row | row time [s] (x prev) | "
         + " | ".join(t.label for t in targets("", 0.5).values())
-        + " | waste floor / nozzle on the normal / |pitch| p99 [deg]"
+        + " | waste floor / nozzle on the normal / pitch size p99 [deg]"
     )
     print(f"plant: {args.plant}, default settings\n")
     print(header + " |")
