@@ -103,8 +103,8 @@ def measure(row: Row, *, plant: str) -> dict[str, float]:
     from vinespray.config import RunConfig
     from vinespray.report.metrics import tracking_mask
     from vinespray.report.run_report import evaluate
-    from vinespray.sim.config import SimConfig
     from vinespray.sim.loop import simulate
+    from vinespray.sim_settings import SimConfig
     from vinespray.spray import deposit, spray_metrics, waste_floor
 
     config = RunConfig(sim=SimConfig(plant=plant))

@@ -100,8 +100,8 @@ def test_small_vines_on_the_kinematic_plant():
     (20 %; the issue's 12 % lies within 1.2x of the floor: not reached, see spray/floor.py)."""
     from vinespray.config import RunConfig
     from vinespray.report.run_report import evaluate
-    from vinespray.sim.config import SimConfig
     from vinespray.sim.loop import simulate
+    from vinespray.sim_settings import SimConfig
 
     row = load_row(DATA / "small_vines.yaml")
     config = RunConfig(sim=SimConfig(plant="kinematic"))

@@ -477,7 +477,8 @@ def test_report_turns_the_ros_log_into_a_full_report(
 def test_the_controller_node_imports_nothing_from_the_simulator() -> None:
     code = (
         "import sys, vinespray.ros.controller_node, vinespray.ros.runlog; "
-        "print('\\n'.join(m for m in sys.modules if m == 'vinespray.sim' or m.startswith('vinespray.sim.')))"
+        "print('\\n'.join(m for m in sys.modules"
+        " if m == 'vinespray.sim' or m.startswith('vinespray.sim.')))"
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
     done = subprocess.run(
