@@ -329,3 +329,15 @@ def test_result_has_the_shape_of_the_mpc_solution(arm, tsc):
         assert res.iterations >= 1 and 0.0 < res.solve_time_s < 1.0
         statuses.add(res.status)
     assert statuses == {TRACKED, SATURATED}
+
+
+@pytest.mark.parametrize("which", ["J", "v", "qdot_d", "lower", "upper"])
+def test_solver_refuses_non_finite_data(arm, tsc, which):
+    # DAQP reports "solved" on NaN data: the finiteness check must still refuse it
+    data = {"J": arm.task_jacobian(Q_PREFERRED), "v": np.array([0.1, 0.0, 0.0, 0.0])}
+    data["qdot_d"] = np.zeros(7)
+    data["lower"], data["upper"] = tsc.bounds(Q_PREFERRED)
+    data = {key: np.array(value, dtype=float) for key, value in data.items()}
+    data[which].flat[0] = math.nan
+    with pytest.raises(SolverError):
+        tsc.solver.solve(data["J"], data["v"], data["qdot_d"], data["lower"], data["upper"])

@@ -24,7 +24,7 @@ from vinespray.control.limits import PositionLimit, VelocityLimit, combine
 from vinespray.control.solvers import TaskStatus, make_solver
 from vinespray.control.tasks import PostureTask, SprayTask
 from vinespray.errors import ConfigError, SolverError
-from vinespray.robot.kinematics import Gen3Sprayer
+from vinespray.robot.kinematics import Gen3Sprayer, manipulability
 
 FloatArray = NDArray[np.float64]
 
@@ -98,17 +98,17 @@ class TaskSpaceController:
         ``arm.evaluate(q)`` when the caller has it already. Raises
         :class:`~vinespray.errors.SolverError` (with ``.problem``) if the QP cannot be solved.
         """
-        q = np.array(q, dtype=float)
+        q = np.asarray(q, dtype=float)
         v_d = np.array(v_d, dtype=float)
         qdot_d = np.array(qdot_d, dtype=float)
         p, roll, jac = self.arm.evaluate(q) if kinematics is None else kinematics
         lower, upper = self.bounds(q, dt)
-        manipulability = math.sqrt(max(float(np.linalg.det(jac @ jac.T)), 0.0))
-        scale = task_scale(manipulability, self.config.manipulability_min)
+        m = manipulability(jac)
+        scale = task_scale(m, self.config.manipulability_min)
         try:
             sol = self.solver.solve(jac, scale * v_d, qdot_d, lower, upper)
         except SolverError as exc:
-            exc.problem["q"] = q
+            exc.problem["q"] = np.array(q)
             raise
         return TaskSpaceResult(
             qdot=sol.qdot,
@@ -120,7 +120,7 @@ class TaskSpaceController:
             iterations=sol.iterations,
             solve_time_s=sol.solve_time_s,
             task_scale=scale,
-            manipulability=manipulability,
+            manipulability=m,
         )
 
     def track(

@@ -49,6 +49,12 @@ FloatArray = NDArray[np.float64]
 _VERTICAL_EPS = 1e-9
 
 
+def manipulability(jac: FloatArray) -> float:
+    """sqrt(det(J J^T)) [-] of a task Jacobian ``jac`` (4, 7) (mixed units: the roll row is in
+    rad/rad); 0 at a singularity."""
+    return math.sqrt(max(float(np.linalg.det(np.dot(jac, jac.T))), 0.0))
+
+
 def _pose(xpos: FloatArray, xmat: FloatArray) -> FloatArray:
     out = np.eye(4)
     out[:3, :3] = xmat.reshape(3, 3)
@@ -182,9 +188,8 @@ class Gen3Sprayer:
         return np.vstack((self._jacp, self._jacr))
 
     def manipulability(self, q: ArrayLike) -> float:
-        """sqrt(det(J4D J4D^T)) at ``q`` (mixed units: the roll row is in rad/rad)."""
-        jac = self.evaluate(q)[2]
-        return math.sqrt(max(float(np.linalg.det(jac @ jac.T)), 0.0))
+        """sqrt(det(J4D J4D^T)) at ``q`` (:func:`manipulability`)."""
+        return manipulability(self.evaluate(q)[2])
 
     # ------------------------------------------------------------------------- frames
     def arm_base_world(self, base_x: float = 0.0) -> FloatArray:
