@@ -28,6 +28,7 @@ from vinespray.robot import (
     load_model,
     model_xml,
 )
+from vinespray.robot.kinematics import manipulability
 from vinespray.schema import from_mapping
 
 # ---------------------------------------------------------------- independent reference chain
@@ -226,6 +227,12 @@ def test_manipulability(arm):
         math.sqrt(np.linalg.det(jac @ jac.T)), rel=1e-12
     )
     assert arm.manipulability(np.zeros(7)) < 1e-6  # stretched straight up: singular
+    for q in random_poses(200, seed=11):  # the Cholesky product against numpy's LU determinant
+        jac = arm.task_jacobian(q)
+        want = math.sqrt(max(np.linalg.det(jac @ jac.T), 0.0))
+        assert manipulability(jac) == pytest.approx(want, rel=1e-9, abs=1e-15)
+    assert manipulability(np.zeros((4, 7))) == 0.0
+    assert manipulability(np.eye(4, 7)) == 1.0
 
 
 def test_evaluate_returns_consistent_buffers(arm):

@@ -99,9 +99,22 @@ class TaskSpaceController:
         :class:`~vinespray.errors.SolverError` (with ``.problem``) if the QP cannot be solved.
         """
         q = np.asarray(q, dtype=float)
-        v_d = np.array(v_d, dtype=float)
-        qdot_d = np.array(qdot_d, dtype=float)
         p, roll, jac = self.arm.evaluate(q) if kinematics is None else kinematics
+        # the result keeps v_d and qdot_d: copies of the caller's arrays
+        v_d, qdot_d = np.array(v_d, dtype=float), np.array(qdot_d, dtype=float)
+        return self._solve(q, v_d, qdot_d, dt, p, roll, jac)
+
+    def _solve(
+        self,
+        q: FloatArray,
+        v_d: FloatArray,
+        qdot_d: FloatArray,
+        dt: float | None,
+        p: FloatArray,
+        roll: float,
+        jac: FloatArray,
+    ) -> TaskSpaceResult:
+        """:meth:`solve` on arrays the result may keep, with the kinematics at ``q``."""
         lower, upper = self.bounds(q, dt)
         m = manipulability(jac)
         scale = task_scale(m, self.config.manipulability_min)
@@ -141,8 +154,9 @@ class TaskSpaceController:
         ``kinematics`` is ``arm.evaluate(q)`` for this ``q`` when the caller has it already (saves
         a forward-kinematics pass).
         """
+        q = np.asarray(q, dtype=float)
         p, roll, jac = self.arm.evaluate(q) if kinematics is None else kinematics
         y_d = self.y_desired if y_desired is None else float(y_desired)
         v_d = self.spray_task.velocity(v_x=v_x, v_z=v_z, y=float(p[1]), y_desired=y_d, roll=roll)
-        qdot_d = self.posture_task.velocity(q)
-        return self.solve(q, v_d, qdot_d, dt=dt, kinematics=(p, roll, jac))
+        qdot_d = self.posture_task.velocity(q)  # (both new arrays)
+        return self._solve(q, v_d, qdot_d, dt, p, roll, jac)

@@ -111,6 +111,7 @@ class SprayController:
         )
         self._n_joints = int(self.arm.q_min.size)
         self._qdot_max = np.asarray(self.arm.qdot_max, dtype=float)
+        self._qdot_min = -self._qdot_max
         self._dt = self.config.control_dt
         self._step_dt = self._dt
         self.info = StepInfo()
@@ -217,7 +218,9 @@ class SprayController:
         """Spray frame position [m] in the world and the MPC's measured positions."""
         self._kinematics = self.arm.evaluate(fb.q)  # (p (3,), roll, J (4, 7)), reused by the QP
         p_arm_spray, roll, _ = self._kinematics
-        self.info.p_world_spray = p_arm_spray + self._mount + np.array([fb.p_base, 0.0, 0.0])
+        p_world_spray = p_arm_spray + self._mount
+        p_world_spray[0] += fb.p_base
+        self.info.p_world_spray = p_world_spray
         self.info.roll = float(roll)
 
     def _replan(self, fb: Feedback) -> None:
@@ -354,7 +357,7 @@ class SprayController:
         v_prev = self._v_base_cmd
         v_base = min(max(v_base, v_prev - dv, -self._v_base_max), v_prev + dv, self._v_base_max)
         # (the task-space QP keeps within them: this is the last guard)
-        qdot = np.minimum(np.maximum(qdot, -self._qdot_max), self._qdot_max)  # (np.clip: slower)
+        qdot = np.minimum(np.maximum(qdot, self._qdot_min), self._qdot_max)  # (np.clip: slower)
         self._v_base_cmd = v_base
         self._qdot_cmd = qdot
         return Command(

@@ -140,7 +140,10 @@ class MujocoPlant:
         step = self._a_max * self._dt
         data, model = self.data, self.model
         ctrl = data.ctrl
-        for _ in range(n):
+        for i in range(n):
+            if self._v_ramp == self._v_cmd:  # the drive is at its command: the control is
+                mujoco.mj_step(model, data, n - i)  # constant over the remaining steps
+                break
             self._v_ramp = _ramp(self._v_ramp, self._v_cmd, step)
             ctrl[self._base_act] = self._v_ramp
             mujoco.mj_step(model, data)
@@ -149,8 +152,8 @@ class MujocoPlant:
     def state(self) -> tuple[FloatArray, FloatArray, float, float]:
         d = self.data
         return (
-            d.qpos[self._arm_qpos].copy(),
-            d.qvel[self._arm_dof].copy(),
+            d.qpos[self._arm_qpos],  # (indexing with an array makes a copy)
+            d.qvel[self._arm_dof],
             float(d.qpos[self._base_qpos]),
             float(d.qvel[self._base_dof]),
         )
