@@ -41,8 +41,9 @@ def test_physics_plant_equals_single_steps_bit_for_bit() -> None:
             mujoco.mj_step(model, data)
         assert np.array_equal(plant.data.qpos, data.qpos), k
         assert np.array_equal(plant.data.qvel, data.qvel), k
-    q, qdot_true, p_base, v_base = plant.state()
+    q, qdot, p_base, v_base = plant.state()
     assert np.array_equal(q, data.qpos[plant._arm_qpos])
+    assert np.array_equal(qdot, data.qvel[plant._arm_dof])
     assert p_base == data.qpos[plant._base_qpos] and v_base == data.qvel[plant._base_dof]
     q[0] += 1.0  # state() returns copies
     assert plant.state()[0][0] != q[0]
