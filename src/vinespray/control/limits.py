@@ -36,11 +36,14 @@ class PositionLimit:
         self.margin = float(margin)  # [rad]
         self.lowest = self.q_min + self.margin  # (7,) [rad] the lowest angle a joint may reach
         self.highest = self.q_max - self.margin  # (7,) [rad] the highest
+        self._period_s, self._period = 0.0, np.zeros(0)  # [s] the last dt, (7,) filled with it
 
     def bounds(self, q: ArrayLike, dt: float) -> tuple[FloatArray, FloatArray]:
         """(lower, upper), each (7,) [rad/s]: the velocity bounds at ``q`` for period ``dt`` [s]."""
         q = np.asarray(q, dtype=float)
-        return (self.lowest - q) / dt, (self.highest - q) / dt
+        if dt != self._period_s:  # kept as an array: array / array is faster than array / float
+            self._period_s, self._period = dt, np.full(self.q_min.shape, float(dt))
+        return (self.lowest - q) / self._period, (self.highest - q) / self._period
 
 
 def combine(

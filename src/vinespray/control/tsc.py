@@ -119,7 +119,8 @@ class TaskSpaceController:
         m = manipulability(jac)
         scale = task_scale(m, self.config.manipulability_min)
         try:
-            sol = self.solver.solve(jac, scale * v_d, qdot_d, lower, upper)
+            v_task = v_d if scale == 1.0 else scale * v_d  # (1.0 * v_d: the same, slower)
+            sol = self.solver.solve(jac, v_task, qdot_d, lower, upper)
         except SolverError as exc:
             exc.problem["q"] = np.array(q)
             raise
