@@ -123,7 +123,7 @@ class TwoStageSolver:
             np.minimum(np.maximum(x, lb, out=x), ub, out=x)  # within the solver's tolerance
             # x . x (one BLAS call; np.isfinite(x).all() measured 3.5 us slower per solve) is
             # finite iff every entry is: x lies within the (velocity-limited) bounds
-            if math.isfinite(np.dot(x, x)):
+            if math.isfinite(x.dot(x)):
                 return QPSolution(x, TaskStatus.TRACKED, iterations, time.perf_counter() - t0)
             reason = "non-finite joint velocities"
         log.debug("task not trackable (%s): eq. 18 fallback", reason)
@@ -179,7 +179,9 @@ class DaqpSolver:
     @staticmethod
     def _result(model: Any) -> tuple[FloatArray | None, int, str]:
         x, _, flag, info = model.solve()
-        return (x if flag == 1 else None), int(info["iterations"]), f"DAQP exit flag {flag}"
+        if flag == 1:
+            return x, int(info["iterations"]), ""
+        return None, int(info["iterations"]), f"DAQP exit flag {flag}"
 
     def exact(
         self, jac: FloatArray, v: FloatArray, d: FloatArray, lb: FloatArray, ub: FloatArray

@@ -57,7 +57,7 @@ def manipulability(jac: FloatArray) -> float:
     ``mju_cholFactor``): measured 9 us per control step faster than ``np.linalg.det`` here,
     the same to 1e-12 relative.
     """
-    gram = np.dot(jac, jac.T)  # (4, 4) J J^T
+    gram = jac.dot(jac.T)  # (4, 4) J J^T
     rank = mujoco.mju_cholFactor(gram, 1e-30)  # in place: its Cholesky factor L (lower)
     return math.prod(gram.diagonal().tolist()) if rank == 4 else 0.0  # prod diag L = sqrt det
 
