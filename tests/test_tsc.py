@@ -74,6 +74,8 @@ def test_solution_matches_independent_solver(arm, tsc):
         kind, want = reference_qp(jac, v * res.task_scale, d, lb, ub, tsc.config.w_p)
         assert res.status is kind
         np.testing.assert_allclose(qdot, want, atol=2e-6)
+        if kind == TRACKED:  # DAQP's "solved" is the test for J qdot = v: it holds to rounding
+            assert np.abs(jac @ qdot - v * res.task_scale).max() <= 1e-10
         seen[kind] += 1
         active = np.isclose(qdot, lb, atol=1e-12) | np.isclose(qdot, ub, atol=1e-12)
         if kind == TRACKED and active.any():
@@ -127,6 +129,10 @@ def test_position_bounds_formula(arm):
     lower, upper = limit.bounds(q, 0.01)
     assert upper[1] == pytest.approx(0.005 / 0.01)
     np.testing.assert_allclose(lower, (arm.q_min + 0.05 - q) / 0.01)
+    for dt in (0.02, 0.01, 0.1):  # another period, and back
+        lower, upper = limit.bounds(q, dt)
+        assert np.array_equal(lower, (arm.q_min + 0.05 - q) / dt)
+        assert np.array_equal(upper, (arm.q_max - 0.05 - q) / dt)
     velocity = VelocityLimit(arm.qdot_max, fraction=0.5)
     lower, upper = combine(limit, velocity, q, 0.01)
     np.testing.assert_allclose(upper[1], 0.5)  # position wins
