@@ -74,6 +74,8 @@ def test_solution_matches_independent_solver(arm, tsc):
         kind, want = reference_qp(jac, v * res.task_scale, d, lb, ub, tsc.config.w_p)
         assert res.status is kind
         np.testing.assert_allclose(qdot, want, atol=2e-6)
+        if kind == TRACKED:  # DAQP's "solved" is the test for J qdot = v: it holds to rounding
+            assert np.abs(jac @ qdot - v * res.task_scale).max() <= 1e-10
         seen[kind] += 1
         active = np.isclose(qdot, lb, atol=1e-12) | np.isclose(qdot, ub, atol=1e-12)
         if kind == TRACKED and active.any():
@@ -127,6 +129,10 @@ def test_position_bounds_formula(arm):
     lower, upper = limit.bounds(q, 0.01)
     assert upper[1] == pytest.approx(0.005 / 0.01)
     np.testing.assert_allclose(lower, (arm.q_min + 0.05 - q) / 0.01)
+    for dt in (0.02, 0.01, 0.1):  # another period, and back
+        lower, upper = limit.bounds(q, dt)
+        assert np.array_equal(lower, (arm.q_min + 0.05 - q) / dt)
+        assert np.array_equal(upper, (arm.q_max - 0.05 - q) / dt)
     velocity = VelocityLimit(arm.qdot_max, fraction=0.5)
     lower, upper = combine(limit, velocity, q, 0.01)
     np.testing.assert_allclose(upper[1], 0.5)  # position wins
@@ -329,3 +335,15 @@ def test_result_has_the_shape_of_the_mpc_solution(arm, tsc):
         assert res.iterations >= 1 and 0.0 < res.solve_time_s < 1.0
         statuses.add(res.status)
     assert statuses == {TRACKED, SATURATED}
+
+
+@pytest.mark.parametrize("which", ["J", "v", "qdot_d", "lower", "upper"])
+def test_solver_refuses_non_finite_data(arm, tsc, which):
+    # DAQP reports "solved" on NaN data: the finiteness check must still refuse it
+    data = {"J": arm.task_jacobian(Q_PREFERRED), "v": np.array([0.1, 0.0, 0.0, 0.0])}
+    data["qdot_d"] = np.zeros(7)
+    data["lower"], data["upper"] = tsc.bounds(Q_PREFERRED)
+    data = {key: np.array(value, dtype=float) for key, value in data.items()}
+    data[which].flat[0] = math.nan
+    with pytest.raises(SolverError):
+        tsc.solver.solve(data["J"], data["v"], data["qdot_d"], data["lower"], data["upper"])

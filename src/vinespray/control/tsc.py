@@ -24,7 +24,7 @@ from vinespray.control.limits import PositionLimit, VelocityLimit, combine
 from vinespray.control.solvers import TaskStatus, make_solver
 from vinespray.control.tasks import PostureTask, SprayTask
 from vinespray.errors import ConfigError, SolverError
-from vinespray.robot.kinematics import Gen3Sprayer
+from vinespray.robot.kinematics import Gen3Sprayer, manipulability
 
 FloatArray = NDArray[np.float64]
 
@@ -98,17 +98,31 @@ class TaskSpaceController:
         ``arm.evaluate(q)`` when the caller has it already. Raises
         :class:`~vinespray.errors.SolverError` (with ``.problem``) if the QP cannot be solved.
         """
-        q = np.array(q, dtype=float)
-        v_d = np.array(v_d, dtype=float)
-        qdot_d = np.array(qdot_d, dtype=float)
+        q = np.asarray(q, dtype=float)
         p, roll, jac = self.arm.evaluate(q) if kinematics is None else kinematics
+        # the result keeps v_d and qdot_d: copies of the caller's arrays
+        v_d, qdot_d = np.array(v_d, dtype=float), np.array(qdot_d, dtype=float)
+        return self._solve(q, v_d, qdot_d, dt, p, roll, jac)
+
+    def _solve(
+        self,
+        q: FloatArray,
+        v_d: FloatArray,
+        qdot_d: FloatArray,
+        dt: float | None,
+        p: FloatArray,
+        roll: float,
+        jac: FloatArray,
+    ) -> TaskSpaceResult:
+        """:meth:`solve` on arrays the result may keep, with the kinematics at ``q``."""
         lower, upper = self.bounds(q, dt)
-        manipulability = math.sqrt(max(float(np.linalg.det(jac @ jac.T)), 0.0))
-        scale = task_scale(manipulability, self.config.manipulability_min)
+        m = manipulability(jac)
+        scale = task_scale(m, self.config.manipulability_min)
         try:
-            sol = self.solver.solve(jac, scale * v_d, qdot_d, lower, upper)
+            v_task = v_d if scale == 1.0 else scale * v_d  # (1.0 * v_d: the same, slower)
+            sol = self.solver.solve(jac, v_task, qdot_d, lower, upper)
         except SolverError as exc:
-            exc.problem["q"] = q
+            exc.problem["q"] = np.array(q)
             raise
         return TaskSpaceResult(
             qdot=sol.qdot,
@@ -120,7 +134,7 @@ class TaskSpaceController:
             iterations=sol.iterations,
             solve_time_s=sol.solve_time_s,
             task_scale=scale,
-            manipulability=manipulability,
+            manipulability=m,
         )
 
     def track(
@@ -141,8 +155,9 @@ class TaskSpaceController:
         ``kinematics`` is ``arm.evaluate(q)`` for this ``q`` when the caller has it already (saves
         a forward-kinematics pass).
         """
+        q = np.asarray(q, dtype=float)
         p, roll, jac = self.arm.evaluate(q) if kinematics is None else kinematics
         y_d = self.y_desired if y_desired is None else float(y_desired)
         v_d = self.spray_task.velocity(v_x=v_x, v_z=v_z, y=float(p[1]), y_desired=y_d, roll=roll)
-        qdot_d = self.posture_task.velocity(q)
-        return self.solve(q, v_d, qdot_d, dt=dt, kinematics=(p, roll, jac))
+        qdot_d = self.posture_task.velocity(q)  # (both new arrays)
+        return self._solve(q, v_d, qdot_d, dt, p, roll, jac)
