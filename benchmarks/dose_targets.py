@@ -13,10 +13,10 @@ unless ``--plant kinematic``) and judged against the issue's targets:
   differences at the control rate, 1 mm/s tolerance), no joint, base or valve limit exceeded
   (the valve: samples where the flow the dose needs is above the valve's top, 100 % of rated).
 
-Beside the targets, for information: the least waste any path of the nozzle could reach on the
-row (:func:`vinespray.spray.floor.waste_floor`), the waste of the same run had the nozzle's axis
-been held on the canopy's normal (the arm pitches it with the height: the 99th percentile of
-the pitch's size is printed too), recomputed from the run's spray-frame positions.
+Beside the targets, for information: about the least waste any path of the nozzle could reach
+on the row (:func:`vinespray.spray.floor.waste_floor`), the waste of the same run had the
+nozzle's axis been held on the canopy's normal (the arm pitches it with the height: the 99th
+percentile of the pitch's size is printed too), recomputed from the run's spray-frame positions.
 
 Generated rows (seeded, written to ``--work`` so that a run can be repeated with
 ``vinespray run``): ``small_vines_*`` (vines 0.6-0.8 m long with the thin, low bands of young

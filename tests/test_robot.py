@@ -233,6 +233,9 @@ def test_manipulability(arm):
         assert manipulability(jac) == pytest.approx(want, rel=1e-9, abs=1e-15)
     assert manipulability(np.zeros((4, 7))) == 0.0
     assert manipulability(np.eye(4, 7)) == 1.0
+    bad = np.eye(4, 7)
+    bad[2, 3] = math.nan
+    assert math.isnan(manipulability(bad))  # bad data, not a singularity
 
 
 def test_evaluate_returns_consistent_buffers(arm):

@@ -126,6 +126,9 @@ def test_position_bounds_formula(arm):
     q = Q_PREFERRED.copy()
     q[1] = 2.24 - 0.055  # 5 mm of margin left before joint 2's margin
     limit = PositionLimit(arm.q_min, arm.q_max, margin=0.05)
+    with np.errstate(divide="ignore"):  # a zero period: the position limit does not bind
+        lower, upper = PositionLimit(arm.q_min, arm.q_max, margin=0.05).bounds(q, 0.0)
+    assert np.all(lower == -np.inf) and np.all(upper == np.inf)
     lower, upper = limit.bounds(q, 0.01)
     assert upper[1] == pytest.approx(0.005 / 0.01)
     np.testing.assert_allclose(lower, (arm.q_min + 0.05 - q) / 0.01)

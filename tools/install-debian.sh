@@ -27,7 +27,7 @@ if [ "$(id -u)" != 0 ]; then
   exit 1
 fi
 if [ ! -f /tmp/.vinespray-apt-updated ]; then
-  apt-get update -qq && touch /tmp/.vinespray-apt-updated
+  if apt-get update -qq; then touch /tmp/.vinespray-apt-updated; fi
 fi
 echo "install: $label: installing$missing"
 # shellcheck disable=SC2086

@@ -9,6 +9,8 @@ joint found inside its margin is driven back out at no more than its speed limit
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -36,7 +38,7 @@ class PositionLimit:
         self.margin = float(margin)  # [rad]
         self.lowest = self.q_min + self.margin  # (7,) [rad] the lowest angle a joint may reach
         self.highest = self.q_max - self.margin  # (7,) [rad] the highest
-        self._period_s, self._period = 0.0, np.zeros(0)  # [s] the last dt, (7,) filled with it
+        self._period_s, self._period = math.nan, np.zeros(0)  # [s] the last dt, (7,) filled with it
 
     def bounds(self, q: ArrayLike, dt: float) -> tuple[FloatArray, FloatArray]:
         """(lower, upper), each (7,) [rad/s]: the velocity bounds at ``q`` for period ``dt`` [s]."""

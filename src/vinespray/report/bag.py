@@ -362,7 +362,7 @@ def write_mcap(
         store="ros2",
         types=TYPES,
         messages=lambda m: run_messages(run, m, start_time=start_time, **rates),
-        compression="bz2" if compression else "none",
+        compression="bz2" if compression else "none",  # for MCAP any but "none" means zstd
         on_message=_progress(run, progress, 0.0, 1.0, start_time),
     )
 

@@ -51,13 +51,15 @@ _VERTICAL_EPS = 1e-9
 
 def manipulability(jac: FloatArray) -> float:
     """sqrt(det(J J^T)) [-] of a task Jacobian ``jac`` (4, 7) (mixed units: the roll row is in
-    rad/rad); 0 at a singularity.
+    rad/rad); 0 at a singularity, NaN when ``jac`` is not finite.
 
     The product of the diagonal of the Cholesky factor of ``J J^T`` (MuJoCo's in-place
     ``mju_cholFactor``): measured 9 us per control step faster than ``np.linalg.det`` here,
     the same to 1e-12 relative.
     """
     gram = jac.dot(jac.T)  # (4, 4) J J^T
+    if not math.isfinite(gram.sum()):
+        return math.nan  # bad data, not a singularity
     rank = mujoco.mju_cholFactor(gram, 1e-30)  # in place: its Cholesky factor L (lower)
     return math.prod(gram.diagonal().tolist()) if rank == 4 else 0.0  # prod diag L = sqrt det
 

@@ -1,4 +1,4 @@
-"""The least waste any path can reach with a nozzle: the spill across the foliage's edges.
+"""About the least waste any path of a nozzle can reach: the spill across the foliage's edges.
 
 Waste comes from the part of the footprint that falls past the foliage's edges (perimeter
 against area), so how low it can go is a property of the nozzle and the canopy's shape, not of
@@ -50,7 +50,7 @@ from scipy.optimize import linprog
 from vinespray.row.model import Row
 from vinespray.schema import require
 from vinespray.spray.metrics import COVERED, OVERDOSED
-from vinespray.spray.nozzle import NozzleConfig, _unit_pass_profile, footprint_radius
+from vinespray.spray.nozzle import NozzleConfig, footprint_radius, unit_pass_profile
 
 DEPTH = 3.0
 """[R] depth from which the programme holds the nominal dose (a line there spills nothing)."""
@@ -60,9 +60,10 @@ STEP = 0.01
 
 @functools.lru_cache(maxsize=32)
 def _kernel(nozzle: NozzleConfig) -> tuple[np.ndarray, np.ndarray]:
-    """The unit pass profile ``k`` and its integral ``C`` on the grid ``[-2, 2 + DEPTH]`` R."""
+    """The unit pass profile ``k`` and its integral ``C`` on the grid ``[-2 - DEPTH, 2 + DEPTH]``
+    [R]."""
     u = np.arange(-2.0 - DEPTH, 2.0 + DEPTH + STEP / 2, STEP)
-    k = _unit_pass_profile(nozzle, u)
+    k = unit_pass_profile(nozzle, u)
     k /= k.sum() * STEP  # integrates to 1 on the grid (the closed form does up to quadrature)
     c = np.cumsum(k) * STEP - 0.5 * k * STEP  # trapezoid: C(u) at the grid points
     return u, np.column_stack((k, c))

@@ -47,10 +47,11 @@ Defaults and where they come from
   path 1.3x as long as the default's.
 - Waste and its floor: what is not laid on the foliage is the footprint's spill past the
   foliage's edges, so the waste of a row is about ``s P / (A + s P)`` (``P`` the foliage's
-  perimeter, ``A`` its area, ``s`` the spill per metre of edge). No path can spill less than
+  perimeter, ``A`` its area, ``s`` the spill per metre of edge). No path of a nozzle held
+  square to the canopy can spill less along a straight edge than
   :func:`vinespray.spray.floor.edge_spill_floor`: 0.014 m per metre of edge for this nozzle at
   coverage (0.5x) and no overdose (2x) everywhere, i.e. 4-5 % waste on the bundled rows and
-  10-11 % on rows of small vines (0.6-0.8 m long, thin bands: ``P / A`` about 8 /m against
+  about 10 % on rows of small vines (0.6-0.8 m long, thin bands: ``P / A`` about 8 /m against
   3-3.6 /m). The lawnmower, whose turnarounds run along each edge on every other stroke interval
   only, spills about twice that (``benchmarks/dose_targets.py`` prints both per row). Measured
   on the bundled rows and generated ones (kinematic plant): turning the strokes further inside
@@ -58,9 +59,10 @@ Defaults and where they come from
   the footprint's on-foliage share, offsets that follow the arm's pitch, or strokes running to
   the corners each buy waste with coverage (on the bundled rows about 2 waste points per
   coverage point from the height offset, up to 8 from the end offset; on small vines about 1),
-  and the rows of small vines have no coverage to give (99.1-99.4 % with these defaults). The arm
-  pitches the nozzle with the height (-15 deg at 0.5 m to +45 deg at 1.7 m: the task space holds
-  position and roll), which adds 0.4-1.0 waste points at no coverage gain.
+  and the rows of small vines have no coverage to give (99.2-99.4 % with these defaults,
+  physics plant). The arm pitches the nozzle with the height (-15 deg at 0.5 m to +45 deg at
+  1.7 m: the task space holds position and roll), which adds 0.4-1.0 waste points at no
+  coverage gain.
 - ``spray_distance = 0.35 m``: the spray frame of the paper's robot lies 0.35 m from the nozzle
   along the spray direction (``vinespray.robot.SprayerConfig``); the 60 deg cone then wets a disc
   of 0.40 m diameter on the canopy. A run configuration requires both to agree.
@@ -256,11 +258,11 @@ def pass_profile(nozzle: NozzleConfig, z: ArrayLike, *, speed: float) -> FloatAr
     """
     radius = footprint_radius(nozzle)
     return (
-        nozzle.flow_l_per_s / (speed * radius) * _unit_pass_profile(nozzle, np.asarray(z) / radius)
+        nozzle.flow_l_per_s / (speed * radius) * unit_pass_profile(nozzle, np.asarray(z) / radius)
     )
 
 
-def _unit_pass_profile(nozzle: NozzleConfig, zeta: ArrayLike) -> FloatArray:
+def unit_pass_profile(nozzle: NozzleConfig, zeta: ArrayLike) -> FloatArray:
     """Pass profile for unit flow, speed and radius at ``zeta = z / R``; integrates to 1."""
     zs = np.abs(np.asarray(zeta, dtype=float))
     half = np.sqrt(np.clip(1.0 - zs**2, 0.0, None))  # half chord of the unit disc
@@ -273,7 +275,7 @@ def _unit_pass_profile(nozzle: NozzleConfig, zeta: ArrayLike) -> FloatArray:
 @functools.lru_cache(maxsize=64)
 def _profile_table(nozzle: NozzleConfig) -> tuple[FloatArray, FloatArray]:
     zeta = np.linspace(-1.0, 1.0, 4001)
-    return zeta, _unit_pass_profile(nozzle, zeta)
+    return zeta, unit_pass_profile(nozzle, zeta)
 
 
 def stroke_cv(nozzle: NozzleConfig, *, spray_width: float) -> float:
