@@ -23,7 +23,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 from vinespray import __version__  # noqa: E402
-from vinespray.errors import ConfigError, VinesprayError  # noqa: E402
+from vinespray.errors import ConfigError, VinesprayError, one_line, squash  # noqa: E402
 
 if TYPE_CHECKING:
     from vinespray.config import RunConfig
@@ -419,7 +419,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except VinesprayError as exc:
         if debug:
             raise
-        sys.stderr.write(f"vinespray: error: {' '.join(str(exc).split())}\n")
+        sys.stderr.write(f"vinespray: error: {squash(exc)}\n")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         sys.stderr.write("vinespray: interrupted\n")
@@ -428,8 +428,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if debug:
             raise
         sys.stderr.write(
-            f"vinespray: internal error: {type(exc).__name__}: {' '.join(str(exc).split())} "
-            "(set VINESPRAY_DEBUG=1 for a traceback)\n"
+            f"vinespray: internal error: {one_line(exc)} (set VINESPRAY_DEBUG=1 for a traceback)\n"
         )
         return EXIT_INTERNAL
 

@@ -13,6 +13,17 @@ class VinesprayError(Exception):
     """Base class of every error vinespray raises on purpose."""
 
 
+def squash(text: object) -> str:
+    """``text`` on one line: runs of whitespace (newlines too) become one space."""
+    return " ".join(str(text).split())
+
+
+def one_line(exc: BaseException) -> str:
+    """``Type: message`` of ``exc`` on one line (the message alone for a VinesprayError)."""
+    text = squash(exc)
+    return text if isinstance(exc, VinesprayError) else f"{type(exc).__name__}: {text}"
+
+
 class RowError(VinesprayError):
     """A row description is malformed (file, segment, field, index and value are named)."""
 

@@ -22,7 +22,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol, TypeVar
 
-from vinespray.errors import VinesprayError
+from vinespray.errors import VinesprayError, one_line
 
 log = logging.getLogger(__name__)
 
@@ -38,12 +38,6 @@ _PRELOAD = ["vinespray.mission.run_pass", "vinespray.sim.loop", "vinespray.repor
 
 class ExecutorError(VinesprayError):
     """An executor cannot start (Ray missing, no cluster at the address, bad worker count)."""
-
-
-def one_line(exc: BaseException) -> str:
-    """``Type: message`` of ``exc`` on one line (the message alone for a VinesprayError)."""
-    text = " ".join(str(exc).split())
-    return text if isinstance(exc, VinesprayError) else f"{type(exc).__name__}: {text}"
 
 
 class Executor(Protocol):

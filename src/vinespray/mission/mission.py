@@ -25,10 +25,10 @@ import numpy as np
 
 from vinespray import __version__
 from vinespray.config import RunConfig
-from vinespray.errors import VinesprayError
+from vinespray.errors import VinesprayError, one_line
 from vinespray.io_util import atomic_write
 from vinespray.mission.block import Block
-from vinespray.mission.executors import Executor, SerialExecutor, one_line
+from vinespray.mission.executors import Executor, SerialExecutor
 from vinespray.mission.plan import Pass, place_refills, plan, route, totals
 from vinespray.mission.run_pass import run_pass
 from vinespray.row.io import row_to_mapping

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from vinespray.errors import VinesprayError
+from vinespray.errors import VinesprayError, squash
 from vinespray.io_util import read_bytes
 
 log = logging.getLogger(__name__)
@@ -184,7 +184,8 @@ def _read_las(path: Path) -> FloatArray:
 
 
 def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split())[:200] or type(exc).__name__
+    """The library's message on one line, cut at 200 characters (its type when it has none)."""
+    return squash(exc)[:200] or type(exc).__name__
 
 
 # ---------------------------------------------------------------------------- transform, checks

@@ -27,7 +27,7 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 from starlette.types import ASGIApp, Receive, Scope, Send
 
-from vinespray.errors import VinesprayError
+from vinespray.errors import VinesprayError, squash
 from vinespray.io_util import check_replaceable
 from vinespray.web.background import IMAGE_TYPES, Background
 from vinespray.web.jobs import Jobs
@@ -50,12 +50,8 @@ class BadRequest(VinesprayError):
     """A request the API cannot use (HTTP 400)."""
 
 
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split())
-
-
 def error_response(status: int, message: str, **extra: Any) -> JSONResponse:
-    return JSONResponse({"error": _one_line(message), **extra}, status_code=status)
+    return JSONResponse({"error": squash(message), **extra}, status_code=status)
 
 
 def _token_of(request: Request) -> str | None:

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from vinespray.config import RunConfig
+from vinespray.errors import one_line
 from vinespray.row.model import Row
 
 log = logging.getLogger(__name__)
@@ -125,7 +126,7 @@ class Jobs:
                 job.state = "done"
         except Exception as exc:  # any failure is the job's state, shown as one line
             log.exception("simulation %s failed", job.id)
-            job.error = " ".join(f"{type(exc).__name__}: {exc}".split())
+            job.error = one_line(exc)
             job.state = "failed"
 
     def shutdown(self) -> None:
