@@ -82,6 +82,8 @@ def test_defaults() -> None:
         ({"refill": {"y": 0}}, "refill.x: missing"),
         ({"refill": {"x": 0, "y": 0, "time_s": -1}}, "refill.time_s = -1: must be >= 0"),
         ({"vehicle": {"speed": -1}}, "vehicle.speed = -1: must be > 0"),
+        ({"vehicle": 0}, "vehicle = 0: expected a mapping"),
+        ({"vehicle": []}, "vehicle = a list of 0 items: expected a mapping"),
         ({"rows": []}, "rows = a list of 0 items: expected a list of at least one row"),
         ({"rows": [{"left": "short_row.yaml"}]}, "rows[0].name: missing"),
         (

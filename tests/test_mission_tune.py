@@ -32,6 +32,14 @@ def test_missing_optuna_is_one_line(monkeypatch: pytest.MonkeyPatch) -> None:
         import_optuna()
 
 
+def test_out_that_is_a_file_is_one_line(short_row: Row, tmp_path: Path) -> None:
+    out = tmp_path / "tune"
+    out.write_text("mine\n")
+    with pytest.raises(TuneError, match="is a file, expected a folder"):
+        run_tune([short_row], out, trials=1, executor=SerialExecutor())
+    assert out.read_text() == "mine\n"
+
+
 def test_start_params_give_back_the_configuration() -> None:
     base = RunConfig()
     assert trial_config(base, start_params(base)) == base

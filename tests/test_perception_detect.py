@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from vinespray.perception import CloudError, DetectionError, detect_row, read_cloud
+from vinespray.perception.detect import DetectConfig
 from vinespray.perception.synthetic import Clutter, synthetic_cloud
 from vinespray.row import Row, load_row, make_segment
 
@@ -126,6 +127,8 @@ def test_min_gap_splits_or_joins():
     pts = synthetic_cloud(row, Clutter(), seed=2)
     assert len(detect_row(pts, min_gap=0.2).row.segments) == 2
     assert len(detect_row(pts).row.segments) == 1  # the 0.25 m gap is below the default 0.3
+    # the configuration's min_gap holds unless min_gap is given
+    assert len(detect_row(pts, config=DetectConfig(min_gap=0.2)).row.segments) == 2
 
 
 def test_bad_input_gets_one_line_errors():

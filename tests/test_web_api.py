@@ -316,6 +316,18 @@ def test_save_writes_yaml_and_csv_by_suffix(client: TestClient, folder: Path) ->
     assert files == ["copy.yaml", "copy.yml", "short_row.yaml", "sub/copy.csv"]
 
 
+def test_a_save_the_disk_refuses_is_a_400(
+    client: TestClient, folder: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def refuse(row: Any, path: Any) -> None:
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr("vinespray.web.session.save_row", refuse)
+    res = client.post("/api/save", json={"path": "copy.yaml"})
+    assert res.status_code == 400
+    assert res.json()["error"] == "copy.yaml: cannot write: Permission denied"
+
+
 def test_save_without_path_writes_the_file_being_edited(client: TestClient, folder: Path) -> None:
     data = client.get("/api/row").json()
     data["segments"][0]["upper"][1] = 1.4

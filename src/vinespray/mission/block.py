@@ -252,7 +252,8 @@ def parse_block(data: object, *, source: str) -> Block:
         y=rd.number(ref, "y", "refill", default=None, low=-math.inf),
         time_s=rd.number(ref, "time_s", "refill", default=300.0, low=0.0),
     )
-    veh = rd.keys(top.get("vehicle") or {}, _VEHICLE_KEYS, "vehicle")
+    given = top.get("vehicle")  # absent or null: the defaults; anything else must be a mapping
+    veh = rd.keys({} if given is None else given, _VEHICLE_KEYS, "vehicle")
     vehicle = Vehicle(
         speed=rd.positive(veh, "speed", "vehicle", default=Vehicle.speed),
         turn_radius=rd.number(veh, "turn_radius", "vehicle", default=Vehicle.turn_radius, low=0.0),

@@ -214,6 +214,8 @@ def run_tune(
     if not rows:
         raise TuneError("tune needs at least one row")
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise TuneError(f"--out {out}: is a file, expected a folder")
     out.mkdir(parents=True, exist_ok=True)
     executor = executor or SerialExecutor()
     base = config or RunConfig()

@@ -221,12 +221,6 @@ def ground_cells(points: FloatArray, cell: float, *, quantile: float = 0.05) -> 
     )
 
 
-def fit_ground(points: FloatArray, config: DetectConfig) -> Ground:
-    """The ground under ``points`` (n, 3) (step 1 of the module docstring); the residual
-    along the row is taken from every ground square (see :func:`refine_ground`)."""
-    return fit_ground_cells(ground_cells(points, config.ground_cell), config)
-
-
 def fit_ground_cells(cells: GroundCells, config: DetectConfig) -> Ground:
     """The ground plane fitted to the squares' lows, with the residual along the row."""
     xc, yc, low = cells.xc, cells.yc, cells.low
@@ -520,20 +514,22 @@ def _profile(
 def detect_row(
     points: FloatArray,
     *,
-    min_gap: float = DEFAULT_MIN_GAP,
+    min_gap: float | None = None,
     name: str = "",
     config: DetectConfig | None = None,
 ) -> Detection:
     """Detect the nearest row's foliage in (n, 3) row-frame ``points`` [m] (module docstring).
 
-    ``min_gap`` [m]: foliage gaps at least this long split segments (overrides
+    ``min_gap`` [m]: foliage gaps at least this long split segments (given: overrides
     ``config.min_gap``). Raises :class:`DetectionError` when no row is found and
     :class:`~vinespray.perception.cloud.CloudError` on an empty cloud, NaN coordinates or a
     cloud that is not in metres.
     """
     pts = np.asarray(points, dtype=np.float64)
     check_points(pts, source="cloud")
-    cfg = replace(config or DetectConfig(), min_gap=min_gap)
+    cfg = config or DetectConfig()
+    if min_gap is not None:
+        cfg = replace(cfg, min_gap=min_gap)
     n_points = pts.shape[0]
     pts = pts[pts[:, 0] >= 0.0]
     if pts.shape[0] == 0:
@@ -699,5 +695,4 @@ __all__ = [
     "Ground",
     "detect_row",
     "find_row_window",
-    "fit_ground",
 ]

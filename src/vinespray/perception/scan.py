@@ -196,14 +196,6 @@ def truth_row(row: Row, cfg: ScanConfig) -> Row:
     return Row(segments=row.segments, name=row.name, canopy_y=cfg.scene.canopy_y)
 
 
-def scan_frames(
-    row: Row, cfg: ScanConfig | None = None, *, progress: Callable[[float], None] | None = None
-) -> tuple[list[Frame], Row]:
-    """Render the scan of ``row``; returns the frames and the true row (with its canopy_y)."""
-    cfg = cfg or ScanConfig()
-    return list(iter_frames(row, cfg, progress=progress)), truth_row(row, cfg)
-
-
 def iter_frames(
     row: Row, cfg: ScanConfig, *, progress: Callable[[float], None] | None = None
 ) -> Iterator[Frame]:
@@ -211,7 +203,6 @@ def iter_frames(
     _offscreen_gl()
     import mujoco
 
-    cfg = cfg or ScanConfig()
     rng = np.random.default_rng(cfg.seed)
     spec = build_scene(row, cfg.scene, seed=cfg.seed)
     spec.visual.global_.offwidth = max(cfg.width, 64)
@@ -287,14 +278,6 @@ def iter_frames(
                 progress((k + 1) / len(xs))
     finally:
         renderer.close()
-
-
-def fused_cloud(frames: list[Frame], cfg: ScanConfig) -> FloatArray:
-    """(n, 3) row-frame points of every frame, thinned to one per voxel (each frame first, to
-    keep the memory down, then all together)."""
-    parts = [voxel_thin(back_project(f.depth, cfg, f.row_from_camera), cfg.voxel) for f in frames]
-    pts = np.concatenate(parts) if parts else np.empty((0, 3))
-    return voxel_thin(pts, cfg.voxel)
 
 
 def _png(path: Path, image: NDArray[Any]) -> None:
@@ -389,8 +372,6 @@ def write_scan(
 __all__ = [
     "ScanConfig",
     "back_project",
-    "fused_cloud",
-    "scan_frames",
     "voxel_thin",
     "write_scan",
 ]

@@ -140,7 +140,7 @@ def check_launch_inputs(values: dict[str, str]) -> None:
 
     if values.get("row"):
         load_row(values["row"])
-    run_config(values.get("config") or "", preset=values.get("preset") or "default")
+    run_config(values.get("config") or "")
 
 
 def launch(args: Sequence[str]) -> int:
@@ -166,11 +166,16 @@ def _run_roslaunch(path: Path, argv: list[str]) -> int:
     """roslaunch's own parent process (its Python API), ended when a controller node exits:
     none of the nodes is ``required`` (whose exit roslaunch reports as a "REQUIRED process has
     died!" failure banner even when it finished cleanly)."""
-    import roslaunch
-    import roslaunch.core
-    import roslaunch.parent
-    import roslaunch.pmon
-    import roslaunch.rlutil
+    try:
+        import roslaunch
+        import roslaunch.core
+        import roslaunch.parent
+        import roslaunch.pmon
+        import roslaunch.rlutil
+    except ImportError as exc:  # the roslaunch program, but not its Python package, here
+        raise VinesprayError(
+            f"ROS 1 is not available ({exc}); install it with tools/install-ros.sh"
+        ) from None
 
     controllers = controller_nodes(path)
     ended: list[int] = []

@@ -198,7 +198,12 @@ class EditorSession:
         row = self.valid_row()
         if path.is_dir():
             raise VinesprayError(f"{relative_name(self.root, path)}: is a folder, not a row file")
-        save_row(row, path)
+        try:
+            save_row(row, path)
+        except OSError as exc:
+            raise VinesprayError(
+                f"{relative_name(self.root, path)}: cannot write: {exc.strerror or exc}"
+            ) from None
         self.path = path
         log.info("saved %s", path)
         return {"path": self.source}
