@@ -58,6 +58,16 @@ def test_every_auto_field_is_resolved_and_the_dose_speed_lays_the_dose():
     assert ref.limits.max_speed <= ref.max_speed
 
 
+def test_unbounded_mpc_accelerations_leave_the_plain_defaults():
+    from vinespray.reference.config import PLAIN_DEFAULTS
+
+    inf = math.inf
+    mpc = dataclasses.replace(RunConfig().mpc, u_min=(-inf, -inf, -inf), u_max=(inf, inf, inf))
+    ref = RunConfig(mpc=mpc).reference
+    assert ref.accel_x == PLAIN_DEFAULTS["accel_x"]
+    assert ref.accel_z == PLAIN_DEFAULTS["accel_z"]
+
+
 def test_printed_defaults_keep_deriving():
     """Issue 16 item 1: a file printed from the defaults behaves like the defaults, and changing
     the nozzle there re-derives the offsets and the stroke spacing."""

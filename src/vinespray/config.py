@@ -61,10 +61,10 @@ def default_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
     return ReferenceConfig()
 
 
-def paper_reference(nozzle: NozzleConfig | None = None, *, speed: float = 0.3) -> ReferenceConfig:
-    """The paper's plain lawnmower (no boundary pass, strokes at the segment ends), its stroke
-    spacing derived from the nozzle's footprint and its height offset a quarter of the footprint
-    radius; ``speed`` [m/s] the path speed."""
+def paper_reference(nozzle: NozzleConfig | None = None) -> ReferenceConfig:
+    """The paper's plain lawnmower (no boundary pass, strokes at the segment ends) at its
+    constant 0.3 m/s, its stroke spacing derived from the nozzle's footprint and its height
+    offset a quarter of the footprint radius."""
     noz = nozzle or NozzleConfig()
     width = reference_for_nozzle(noz).spray_width
     return ReferenceConfig(
@@ -193,7 +193,7 @@ class Preset:
 
     describe: str
     build: Callable[[], RunConfig]
-    reference: Callable[..., ReferenceConfig]  # (nozzle, *, speed) -> derived reference
+    reference: Callable[..., ReferenceConfig]  # (nozzle) -> derived reference
 
 
 #: The presets, by name: the one registry the CLI, the ROS nodes and files (``preset:``) read.

@@ -136,11 +136,7 @@ def _with_plant(config: RunConfig, plant: str | None) -> RunConfig:
 
 
 def _arm_result(key: str, run: RunLog, nominal: float, notes: str = "") -> MethodResult:
-    dep, _ = spray_deposit(run)
-    ref = run.config.reference
-    metrics = spray_metrics(
-        dep, reference_speed=ref.speed, spray_width=ref.spray_width, nominal=nominal
-    ).as_dict()
+    dep, metrics = spray_deposit(run, nominal=nominal)
     t = run.columns["t"]
     span = float(t[-1] - t[0])
     p_base = run.best("p_base")

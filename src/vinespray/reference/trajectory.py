@@ -87,9 +87,6 @@ class LawnmowerReference:
             times = profile.vertex_times
             cum = np.concatenate([[0.0], np.cumsum(edge_length)])
             dense = (profile.t, profile.s)
-            self.peak_speed: FloatArray | None = profile.peak_speed
-        else:
-            self.peak_speed = None
         if times is None:
             scale = (
                 np.ones(edge_length.shape)

@@ -93,13 +93,9 @@ def figure5_figure(cases: dict[str, Figure5Case]) -> Any:
 
 def plot_figure5(cases: dict[str, Figure5Case], path: Path) -> Path:
     """:func:`figure5_figure` written atomically to ``path`` as PNG."""
-    from vinespray.report.figures import DPI, pyplot
+    from vinespray.report.figures import save_figure
 
-    fig = figure5_figure(cases)
-    with atomic_write(path, mode="wb") as fh:
-        fig.savefig(fh, format="png", dpi=DPI, bbox_inches="tight")
-    pyplot().close(fig)
-    return path
+    return save_figure(figure5_figure(cases), path)
 
 
 def write_figure5(out_dir: Path, *, cases: dict[str, Figure5Case] | None = None) -> list[Path]:

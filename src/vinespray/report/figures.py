@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from vinespray.controller.types import FloatArray
+from vinespray.io_util import atomic_write
 from vinespray.report.metrics import BoolArray, tracking_mask
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog
@@ -57,8 +58,9 @@ def pyplot() -> Any:
 
 
 def save_figure(fig: Any, path: Path) -> Path:
-    """Write ``fig`` to ``path`` as PNG, cropped to its content, and close it."""
-    fig.savefig(path, dpi=DPI, bbox_inches="tight", pad_inches=0.05)
+    """Write ``fig`` to ``path`` as PNG (atomically), cropped to its content, and close it."""
+    with atomic_write(path, mode="wb") as fh:
+        fig.savefig(fh, format="png", dpi=DPI, bbox_inches="tight", pad_inches=0.05)
     pyplot().close(fig)
     return path
 

@@ -23,10 +23,13 @@ from vinespray.spray import Deposit, agronomic_metrics, deposit, spray_metrics
 log = logging.getLogger(__name__)
 
 
-def spray_deposit(run: RunLog, *, truth: Row | None = None) -> tuple[Deposit, dict[str, float]]:
+def spray_deposit(
+    run: RunLog, *, truth: Row | None = None, nominal: float | None = None
+) -> tuple[Deposit, dict[str, float]]:
     """Deposit of the run from the spray-frame pose (true in simulation, measured over ROS) and
-    the pump, and its metrics; on the canopy ``truth`` (its own distance from the path where it
-    records one) instead of the row the run sprayed, when given."""
+    the pump, and its metrics (against ``nominal`` [L/m^2] when given, else the run's own design
+    dose); on the canopy ``truth`` (its own distance from the path where it records one) instead
+    of the row the run sprayed, when given."""
     c = run.columns
     cfg = run.config
     canopy = truth or run.row
@@ -43,7 +46,10 @@ def spray_deposit(run: RunLog, *, truth: Row | None = None) -> tuple[Deposit, di
         reference_speed=cfg.reference.speed,
     )
     metrics = spray_metrics(
-        dep, reference_speed=cfg.reference.speed, spray_width=cfg.reference.spray_width
+        dep,
+        reference_speed=cfg.reference.speed,
+        spray_width=cfg.reference.spray_width,
+        nominal=nominal,
     ).as_dict()
     return dep, metrics
 

@@ -238,9 +238,10 @@ def resolve_reference(
     vx_joint, vz_joint = joint_speed_limits(robot)
 
     def bound(name: str, lo: float, hi: float, *more: float, share: float = 1.0) -> None:
-        # a range that does not straddle zero is the MPC's or the controller's error to report
+        # a range that does not straddle zero is the MPC's or the controller's error to report;
+        # an unbounded one (MPCConfig allows inf) leaves the plain default
         value = min(hi, -lo, *more)
-        auto(name, round(share * value, 6) if value > 0 else PLAIN_DEFAULTS[name])
+        auto(name, round(share * value, 6) if 0 < value < math.inf else PLAIN_DEFAULTS[name])
 
     bound("speed_x", m.x_min[4], m.x_max[4], vx_joint)
     bound("speed_z", m.x_min[5], m.x_max[5], vz_joint)
