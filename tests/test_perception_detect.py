@@ -183,3 +183,6 @@ def test_cli_detect_with_a_transform_and_csv_output(tmp_path, capsys):
     assert (tmp_path / "found.canopy.csv").exists()
     # without the transform the cloud is not a row seen from its path
     assert main(args) != 0 or len(load_row(out).segments) != len(SHORT.segments)
+    # a folder where a file goes is one line, before the cloud is read
+    (tmp_path / "figs").mkdir()
+    assert main([*args, "--figure", str(tmp_path / "figs")]) == 2

@@ -105,6 +105,9 @@ def cmd_detect(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() not in (".yaml", ".yml", ".csv"):
         raise VinesprayError(f"--out {out}: expected a .yaml or .csv row file")
+    for flag, given in (("--out", out), ("--figure", args.figure)):
+        if given and Path(given).is_dir():
+            raise VinesprayError(f"{flag} {given}: is a folder, expected a file name")
     points = read_cloud(args.scan, transform=args.transform)
     name = args.name or Path(args.scan).stem
     detection = detect_row(points, min_gap=args.min_gap, name=name)
