@@ -16,13 +16,13 @@ from vinespray.errors import ConfigError
 from vinespray.reference import ReferenceConfig
 from vinespray.reference.config import AUTO_FIELDS
 from vinespray.spray import NozzleConfig, footprint_radius, modulated_flow, nominal_dose
-from vinespray.spray.dose import (
-    STROKE_OFFSETS_PER_RADIUS,
-    DoseConfig,
-    dose_warnings,
-    resolve_reference,
-)
+from vinespray.spray.dose import DoseConfig, dose_warnings, resolve_reference
 from vinespray.spray.flow import first_order_lag
+from vinespray.spray.nozzle import (
+    EDGE_OFFSETS_PER_RADIUS,
+    STROKE_OFFSETS_PER_RADIUS,
+    reference_for_nozzle,
+)
 
 
 def test_dose_units_and_default():
@@ -169,3 +169,21 @@ def test_a_boom_gets_a_nozzle_for_the_same_dose():
     # 0.02 L/m^2 * 0.15 m * 0.5 m/s = 1.5e-3 L/s = 0.09 L/min
     assert boom.flow_l_per_min == pytest.approx(0.09)
     assert boom_speed(boom, nominal_dose=0.02, spacing=0.15) == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("boundary_pass", [False, True])
+def test_run_and_nozzle_derive_the_same_geometry(boundary_pass):
+    # one derivation (stroke_geometry): with the boundary pass the strokes turn deep inside
+    # (it covers the edges); a run resolved them at the no-pass offsets once
+    nozzle = NozzleConfig()
+    radius = footprint_radius(nozzle)
+    resolved = resolve_reference(
+        ReferenceConfig(boundary_pass=boundary_pass), nozzle=nozzle, dose=DoseConfig(), warn=False
+    )
+    derived = reference_for_nozzle(nozzle, boundary_pass=boundary_pass)
+    names = ("spray_width", "height_offset", "end_offset", "lead_out")
+    assert {n: getattr(resolved, n) for n in names} == {n: getattr(derived, n) for n in names}
+    shares = EDGE_OFFSETS_PER_RADIUS if boundary_pass else STROKE_OFFSETS_PER_RADIUS
+    assert resolved.height_offset == round(shares["height_offset"] * radius, 4)
+    for name in ("boundary_offset", "corner_offset"):
+        assert getattr(resolved, name) == round(EDGE_OFFSETS_PER_RADIUS[name] * radius, 4)

@@ -106,7 +106,10 @@ def trial_config(base: RunConfig, params: dict[str, float]) -> RunConfig:
         derived = reference_for_nozzle(
             base.nozzle, offset_scale=osc, boundary_pass=base.reference.boundary_pass
         )
-        for name in ("height_offset", "end_offset", "boundary_offset", "corner_offset"):
+        names = ["height_offset", "end_offset"]
+        if base.reference.boundary_pass:
+            names += ["boundary_offset", "corner_offset"]
+        for name in names:
             changes[name] = getattr(derived, name)
     if base.reference.boundary_pass and params["boundary_speed_scale"] != 1.0:
         path = base.reference.path_speed

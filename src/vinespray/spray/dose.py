@@ -51,13 +51,7 @@ import numpy as np
 from vinespray.reference.config import CAP_MARGIN, PLAIN_DEFAULTS, ReferenceConfig
 from vinespray.schema import require
 from vinespray.spray.flow import MAX_FLOW_SCALE, MIN_FLOW_SCALE
-from vinespray.spray.nozzle import (
-    BOUNDARY_SPEED_SHARE,
-    EDGE_OFFSETS_PER_RADIUS,
-    NozzleConfig,
-    footprint_radius,
-    spray_width_for_overlap,
-)
+from vinespray.spray.nozzle import BOUNDARY_SPEED_SHARE, NozzleConfig, stroke_geometry
 
 if TYPE_CHECKING:
     from vinespray.mpc.config import MPCConfig
@@ -126,23 +120,6 @@ def ground_l_per_ha(liquid_l: float, *, row_length_m: float, row_spacing_m: floa
     require(row_length_m > 0, "row_length_m", row_length_m, "must be > 0 [m]")
     require(row_spacing_m > 0, "row_spacing_m", row_spacing_m, "must be > 0 [m]")
     return liquid_l / (0.5 * row_length_m * row_spacing_m) * 1e4
-
-
-#: Offsets of the default reference (no boundary pass) as shares of the footprint radius ``R``:
-#: the strokes turn 0.18 R (0.6 sigma of the default nozzle's profile) inside the upper and lower
-#: boundaries and the first and last strokes sit 0.3 R (1 sigma) inside the segment ends; swept
-#: on the bundled rows (kinematic plant, flow following the strokes) for coverage >= 99 % at the
-#: least waste. The ends take the larger offset: between two turnarounds on the same side the
-#: upper and lower edges get only the fading ends of two strokes, the segment ends a whole stroke.
-#: The end offset where the summed pass profiles lay exactly 0.5x at the segment's end is 0.343 R
-#: (1.14x this one); with it the bundled rows waste 0.3-0.4 points less, but rows of small vines
-#: fall to 98.5 % coverage (their ends are a larger share of their outline), so 0.3 R stays. How
-#: low waste can go at all: :mod:`vinespray.spray.floor`.
-STROKE_OFFSETS_PER_RADIUS = {"height_offset": 0.18, "end_offset": 0.3}
-
-
-def _mm_floor(value: float) -> float:
-    return math.floor(value * 1000.0 + 1e-9) / 1000.0
 
 
 @functools.lru_cache(maxsize=8)
@@ -220,19 +197,14 @@ def resolve_reference(
     from vinespray.mpc.config import MPCConfig
 
     m = mpc or MPCConfig()
-    radius = footprint_radius(nozzle)
     fill: dict[str, Any] = {}
 
     def auto(name: str, value: float) -> None:
         if getattr(ref, name) is None:
             fill[name] = value
 
-    auto("spray_width", _mm_floor(spray_width_for_overlap(nozzle)))
-    for name, share in STROKE_OFFSETS_PER_RADIUS.items():
-        auto(name, round(share * radius, 4))
-    for name in ("boundary_offset", "corner_offset"):
-        auto(name, round(EDGE_OFFSETS_PER_RADIUS[name] * radius, 4))
-    auto("lead_out", round(radius, 3))
+    for name, value in stroke_geometry(nozzle, boundary_pass=ref.boundary_pass).items():
+        auto(name, value)
     width = float(fill.get("spray_width", ref.spray_width or 0.0))
     auto("speed", round(nozzle.flow_l_per_s / (dose.l_per_m2 * width), 6))
     vx_joint, vz_joint = joint_speed_limits(robot)

@@ -320,6 +320,18 @@ def spray_width_for_overlap(
     return best
 
 
+#: Offsets of the default reference (no boundary pass) as shares of the footprint radius ``R``:
+#: the strokes turn 0.18 R (0.6 sigma of the default nozzle's profile) inside the upper and lower
+#: boundaries and the first and last strokes sit 0.3 R (1 sigma) inside the segment ends; swept
+#: on the bundled rows (kinematic plant, flow following the strokes) for coverage >= 99 % at the
+#: least waste. The ends take the larger offset: between two turnarounds on the same side the
+#: upper and lower edges get only the fading ends of two strokes, the segment ends a whole stroke.
+#: The end offset where the summed pass profiles lay exactly 0.5x at the segment's end is 0.343 R
+#: (1.14x this one); with it the bundled rows waste 0.3-0.4 points less, but rows of small vines
+#: fall to 98.5 % coverage (their ends are a larger share of their outline), so 0.3 R stays. How
+#: low waste can go at all: :mod:`vinespray.spray.floor`.
+STROKE_OFFSETS_PER_RADIUS = {"height_offset": 0.18, "end_offset": 0.3}
+
 #: Offsets of the edge-covering reference with the boundary pass (an option since the default
 #: turned it off: it drives the base backwards) as shares of the footprint radius ``R``, chosen
 #: by sweeping them on the bundled rows with the closed loop (kinematic plant, the hollow-cone
@@ -336,24 +348,15 @@ BOUNDARY_SPEED_SHARE = 2.0 / 3.0
 """The boundary pass runs at this share of the path speed: 1.5x the dose along the edges."""
 
 
-def reference_for_nozzle(
-    nozzle: NozzleConfig,
-    *,
-    speed: float | None = None,
-    offset_scale: float = 1.0,
-    boundary_pass: bool = False,
-) -> ReferenceConfig:
-    """The reference's stroke spacing and offsets for ``nozzle``: strokes
-    ``spray_width_for_overlap(nozzle)`` apart (rounded down to the millimetre), every offset its
-    share of the footprint radius times ``offset_scale`` [-] (without the boundary pass
-    :data:`vinespray.spray.dose.STROKE_OFFSETS_PER_RADIUS`, with it
-    :data:`EDGE_OFFSETS_PER_RADIUS`), a lead-out of one footprint radius past the row's end.
-
-    ``speed`` [m/s] is the dose speed (None: auto, from the dose); the boundary pass runs at
-    :data:`BOUNDARY_SPEED_SHARE` of the path speed.
-    """
-    from vinespray.spray.dose import STROKE_OFFSETS_PER_RADIUS
-
+def stroke_geometry(
+    nozzle: NozzleConfig, *, boundary_pass: bool = False, offset_scale: float = 1.0
+) -> dict[str, float]:
+    """The reference's geometry for ``nozzle`` [m], the one derivation of it: ``spray_width``
+    (:func:`spray_width_for_overlap`, rounded down to the millimetre), the four offsets (each its
+    share of the footprint radius times ``offset_scale`` [-]: the strokes' ``height_offset`` and
+    ``end_offset`` from :data:`STROKE_OFFSETS_PER_RADIUS`, or from :data:`EDGE_OFFSETS_PER_RADIUS`
+    with the boundary pass, which covers the edges; the boundary pass's own ``boundary_offset``
+    and ``corner_offset`` from the latter) and a ``lead_out`` of one footprint radius."""
     require(
         math.isfinite(offset_scale) and offset_scale >= 0.0,
         "offset_scale",
@@ -361,15 +364,29 @@ def reference_for_nozzle(
         "must be a finite number >= 0",
     )
     radius = footprint_radius(nozzle)
-    shares = EDGE_OFFSETS_PER_RADIUS if boundary_pass else STROKE_OFFSETS_PER_RADIUS
-    offsets: dict[str, Any] = {
-        name: round(share * radius * offset_scale, 4) for name, share in shares.items()
-    }
-    width = math.floor(spray_width_for_overlap(nozzle) * 1000.0 + 1e-9) / 1000.0
+    shares = {**EDGE_OFFSETS_PER_RADIUS}
+    if not boundary_pass:
+        shares.update(STROKE_OFFSETS_PER_RADIUS)
+    out = {name: round(share * radius * offset_scale, 4) for name, share in shares.items()}
+    out["spray_width"] = math.floor(spray_width_for_overlap(nozzle) * 1000.0 + 1e-9) / 1000.0
+    out["lead_out"] = round(radius, 3)
+    return out
+
+
+def reference_for_nozzle(
+    nozzle: NozzleConfig,
+    *,
+    speed: float | None = None,
+    offset_scale: float = 1.0,
+    boundary_pass: bool = False,
+) -> ReferenceConfig:
+    """A reference with the geometry of :func:`stroke_geometry` for ``nozzle``; ``speed`` [m/s]
+    is the dose speed (None: auto, from the dose)."""
+    geometry: dict[str, Any] = stroke_geometry(
+        nozzle, boundary_pass=boundary_pass, offset_scale=offset_scale
+    )
     return ReferenceConfig(
-        spray_width=width,
         speed=speed,  # type: ignore[arg-type]  # None: auto
         boundary_pass=boundary_pass,
-        lead_out=round(radius, 3),
-        **offsets,
+        **geometry,
     )
