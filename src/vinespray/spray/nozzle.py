@@ -333,15 +333,18 @@ def spray_width_for_overlap(
 STROKE_OFFSETS_PER_RADIUS = {"height_offset": 0.18, "end_offset": 0.3}
 
 #: Offsets of the edge-covering reference with the boundary pass (an option since the default
-#: turned it off: it drives the base backwards) as shares of the footprint radius ``R``, chosen
-#: by sweeping them on the bundled rows with the closed loop (kinematic plant, the hollow-cone
-#: nozzle) for coverage >= 99 % at the least waste: the boundary pass 0.75 R inside the upper and
-#: lower boundaries and 0.6 R inside the segment ends and corners, the strokes turning 0.85 R
-#: inside the boundaries and starting 0.3 R inside the ends.
+#: turned it off: it drives the base backwards) as shares of the footprint radius ``R``: the
+#: boundary pass 0.3 R (1 sigma of the default profile) inside the upper and lower boundaries,
+#: the segment ends and the corners, the strokes turning 0.6 R inside the boundaries and starting
+#: 0.3 R inside the ends. Swept for the default nozzle (boundary offset 0.2-0.4 R, height offset
+#: 0.45-0.75 R, corner offset 0.3-0.45 R; demo_row and paper_row, kinematic plant): coverage
+#: 99.9 %, waste 9.2 % and 8.4 %, overdose 3.4 % and 2.4 % (the pass lays 1.5x along the edges),
+#: dose CV 0.27. (The shares tuned for the hollow-cone nozzle, 0.75 / 0.6 / 0.85 R, left 16 % of
+#: this nozzle's foliage uncovered.)
 EDGE_OFFSETS_PER_RADIUS = {
-    "boundary_offset": 0.75,
-    "corner_offset": 0.6,
-    "height_offset": 0.85,
+    "boundary_offset": 0.3,
+    "corner_offset": 0.3,
+    "height_offset": 0.6,
     "end_offset": 0.3,
 }
 BOUNDARY_SPEED_SHARE = 2.0 / 3.0
