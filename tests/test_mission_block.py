@@ -11,7 +11,9 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from vinespray.errors import RowError
 from vinespray.mission.block import BlockError, load_block, parse_block
+from vinespray.row.io import parse_row
 
 DATA = Path(__file__).parent / "data"
 TINY = DATA / "block_tiny" / "block.yaml"
@@ -77,6 +79,11 @@ def test_defaults() -> None:
         ({"row_spacing": "2.5"}, "row_spacing = '2.5': expected a number"),
         ({"headland": 1.0}, "headland = 1.0: must be >= vehicle.turn_radius = 1.5"),
         ({"tank_l": float("nan")}, "tank_l = nan: must be a finite number"),
+        ({"tank_l": True}, "tank_l = True: expected a number"),
+        ({"tank_l": 10**400}, "tank_l = a very large integer: must be a finite number"),
+        ({"refill": {"x": float("inf"), "y": 0}}, "refill.x = inf: must be a finite number"),
+        ({"refill": {"x": 0, "y": [1]}}, "refill.y = a list of 1 items: expected a number"),
+        ({7: 1}, "7: unknown key (known keys: version, name, row_spacing, "),
         ({"arm_side": "up"}, "arm_side = 'up': expected 'left' or 'right'"),
         ({"version": 2}, "version = 2: unsupported"),
         ({"refill": {"y": 0}}, "refill.x: missing"),
@@ -105,6 +112,22 @@ def test_errors_name_file_field_and_value(change: dict[str, Any], message: str) 
     assert message in text
     assert text.startswith(str(DATA / "block.yaml") + ": ")
     assert "\n" not in text
+
+
+def test_number_and_key_errors_match_the_row_files() -> None:
+    """Block and row files share one number check and one key check (vinespray.row.io): the
+    same bad value reads the same after the file and field names, only the error class differs."""
+    for value in (True, "2.5", float("nan"), float("-inf"), 10**400, None, [1.0]):
+        with pytest.raises(BlockError) as block_info:
+            parse({**base(), "tank_l": value})
+        with pytest.raises(RowError) as row_info:
+            parse_row({"canopy_y": value, "segments": []}, source="r.yaml")
+        block_tail = str(block_info.value).split(": tank_l = ", 1)[1]
+        row_tail = str(row_info.value).split(": canopy_y = ", 1)[1]
+        assert block_tail == row_tail
+    with pytest.raises(BlockError) as block_info:
+        parse({**base(), "refill": {"x": 0, "y": 0, "colour": 1}})
+    assert str(block_info.value).endswith("refill.colour: unknown key (known keys: x, y, time_s)")
 
 
 def test_missing_required() -> None:

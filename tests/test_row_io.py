@@ -14,9 +14,9 @@ import yaml
 from hypothesis import HealthCheck, Phase, find, given, settings
 from hypothesis import strategies as st
 
-from vinespray.errors import RowError
+from vinespray.errors import RowError, VinesprayError
 from vinespray.row import Row, load_row, make_segment, parse_row, row_to_mapping, save_row
-from vinespray.row.io import parse_row_yaml, read_row_csv
+from vinespray.row.io import check_keys, finite_number, parse_row_yaml, read_row_csv
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 ROWS = EXAMPLES / "rows"
@@ -204,6 +204,28 @@ def test_parse_row_takes_a_mapping_and_numpy_arrays():
         parse_row(
             {"segments": [{"x": [True, 1.0], "lower": [0, 0], "upper": [1, 1]}]}, source="gui"
         )
+
+
+def test_shared_number_and_key_checks_raise_the_given_error():
+    """finite_number and check_keys serve other strict readers (block files) too: RowError by
+    default, the caller's error class when given, the same one-line message either way."""
+
+    class OtherError(VinesprayError):
+        pass
+
+    assert finite_number(np.float32(0.5), "f") == 0.5 and finite_number(3, "f") == 3.0
+    for error in (RowError, OtherError):
+        with pytest.raises(error, match=r"^b\.yaml: f = True: expected a number$"):
+            finite_number(True, "b.yaml: f", error=error)
+        with pytest.raises(error, match=r"^f = -inf: must be a finite number$"):
+            finite_number(float("-inf"), "f", error=error)
+        with pytest.raises(error, match=r"^f = a very large integer: must be a finite number$"):
+            finite_number(10**400, "f", error=error)
+        with pytest.raises(error, match=r"^b\.yaml: v\.3: unknown key \(known keys: a, b\)$"):
+            check_keys({"a": 1, 3: 2}, ("a", "b"), "b.yaml: v.", error=error)
+    check_keys({"b": 1}, ("a", "b"), "")
+    with pytest.raises(RowError, match=r"^c: unknown key"):
+        check_keys({"c": 1}, ("a",), "")
 
 
 @pytest.mark.parametrize("kind", ["missing", "directory", "not_utf8", "suffix"])

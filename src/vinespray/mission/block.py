@@ -38,7 +38,15 @@ from typing import Any, Literal
 from vinespray.config import RunConfig, load_config
 from vinespray.errors import ConfigError, RowError, VinesprayError
 from vinespray.io_util import read_text
-from vinespray.row.io import CSV_SUFFIXES, YAML_SUFFIXES, load_row, show, strict_yaml
+from vinespray.row.io import (
+    CSV_SUFFIXES,
+    YAML_SUFFIXES,
+    check_keys,
+    finite_number,
+    load_row,
+    show,
+    strict_yaml,
+)
 from vinespray.row.model import Row
 
 FORMAT_VERSION = 1
@@ -149,13 +157,8 @@ class _Reader:
     def keys(self, data: Any, known: tuple[str, ...], where: str) -> Mapping[Any, Any]:
         if not isinstance(data, Mapping):
             raise self.fail(where, data, f"expected a mapping with keys {', '.join(known)}")
-        for key in data:
-            if key not in known:
-                name = key if isinstance(key, str) else show(key)
-                prefix = f"{where}." if where else ""
-                raise BlockError(
-                    f"{self.source}: {prefix}{name}: unknown key (known keys: {', '.join(known)})"
-                )
+        prefix = f"{where}." if where else ""
+        check_keys(data, known, f"{self.source}: {prefix}", error=BlockError)
         return data
 
     def number(
@@ -169,14 +172,7 @@ class _Reader:
                 raise BlockError(f"{self.source}: {at}: missing")
             return default
         value = data[key]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise self.fail(at, value, "expected a number")
-        try:
-            out = float(value)
-        except OverflowError:
-            raise self.fail(at, value, "must be a finite number") from None
-        if not math.isfinite(out):
-            raise self.fail(at, value, "must be a finite number")
+        out = finite_number(value, f"{self.source}: {at}", error=BlockError)
         if out < low:
             raise self.fail(at, value, f"must be >= {low:g}")
         return out

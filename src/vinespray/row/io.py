@@ -151,18 +151,22 @@ def strict_yaml(text: str, *, source: str, error: type[VinesprayError] = RowErro
         raise _yaml_error(source, exc, error) from None
 
 
-def _number(value: Any, where: str) -> float:
-    """A YAML number as a finite float; bools, strings and everything else are rejected."""
+def finite_number(value: Any, where: str, *, error: type[VinesprayError] = RowError) -> float:
+    """A YAML number as a finite float; bools, strings and everything else are rejected.
+
+    ``where`` names the field in the one-line ``error`` (``f"{where} = {value}: ..."``); it
+    carries any file prefix, e.g. ``"block.yaml: refill.x"``.
+    """
     if isinstance(value, bool | np.bool_) or not isinstance(
         value, int | float | np.integer | np.floating
     ):
-        raise RowError(f"{where} = {show(value)}: expected a number")
+        raise error(f"{where} = {show(value)}: expected a number")
     try:
         out = float(value)
     except OverflowError:
-        raise RowError(f"{where} = {show(value)}: must be a finite number") from None
+        raise error(f"{where} = {show(value)}: must be a finite number") from None
     if not math.isfinite(out):
-        raise RowError(f"{where} = {out}: must be a finite number")
+        raise error(f"{where} = {out}: must be a finite number")
     return out
 
 
@@ -171,14 +175,22 @@ def _numbers(values: Any, where: str) -> list[float]:
         values = values.tolist()
     if not isinstance(values, list | tuple):
         raise RowError(f"{where} = {show(values)}: expected a list of numbers")
-    return [_number(v, f"{where}[{j}]") for j, v in enumerate(values)]
+    return [finite_number(v, f"{where}[{j}]") for j, v in enumerate(values)]
 
 
-def _check_keys(data: Mapping[Any, Any], known: tuple[str, ...], where: str) -> None:
+def check_keys(
+    data: Mapping[Any, Any],
+    known: tuple[str, ...],
+    where: str,
+    *,
+    error: type[VinesprayError] = RowError,
+) -> None:
+    """Reject the first key of ``data`` not in ``known`` as a one-line ``error``; ``where`` is
+    the prefix of the key's name (file and parent field, e.g. ``"block.yaml: refill."``)."""
     for key in data:
         if key not in known:
             name = key if isinstance(key, str) else show(key)
-            raise RowError(f"{where}{name}: unknown key (known keys: {', '.join(known)})")
+            raise error(f"{where}{name}: unknown key (known keys: {', '.join(known)})")
 
 
 def parse_row(data: object, *, source: str | None = None) -> Row:
@@ -189,7 +201,7 @@ def parse_row(data: object, *, source: str | None = None) -> Row:
     pre = _prefix(source)
     if not isinstance(data, Mapping):
         raise RowError(f"{pre}expected a mapping with a 'segments' list, got {show(data)}")
-    _check_keys(data, _TOP_KEYS, pre)
+    check_keys(data, _TOP_KEYS, pre)
     if "version" in data:
         version = data["version"]
         if isinstance(version, bool) or version != FORMAT_VERSION:
@@ -204,7 +216,7 @@ def parse_row(data: object, *, source: str | None = None) -> Row:
         raise RowError(f"{pre}name = {show(name)}: expected a string (quote it)")
     canopy_y = None
     if "canopy_y" in data:
-        canopy_y = _number(data["canopy_y"], f"{pre}canopy_y")
+        canopy_y = finite_number(data["canopy_y"], f"{pre}canopy_y")
         problem = canopy_y_problem(canopy_y)
         if problem is not None:
             raise RowError(f"{pre}canopy_y = {problem}")
@@ -220,7 +232,7 @@ def parse_row(data: object, *, source: str | None = None) -> Row:
         where = f"{pre}segments[{i}]"
         if not isinstance(seg, Mapping):
             raise RowError(f"{where} = {show(seg)}: expected a mapping with x, lower, upper")
-        _check_keys(seg, _SEGMENT_KEYS, f"{where}.")
+        check_keys(seg, _SEGMENT_KEYS, f"{where}.")
         fields = {}
         for key in _SEGMENT_KEYS:
             if key not in seg:
@@ -456,6 +468,8 @@ def save_row(row: Row, path: str | os.PathLike[str], *, comment: str | None = No
 __all__ = [
     "CSV_HEADER",
     "FORMAT_VERSION",
+    "check_keys",
+    "finite_number",
     "load_row",
     "parse_row",
     "parse_row_yaml",
