@@ -61,7 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     reference = None
     for n in counts:
         with tempfile.TemporaryDirectory() as tmp:
-            doc = run_mission(block, Path(tmp) / "m", executor=ProcessExecutor(n), plant=args.plant)
+            doc = run_mission(
+                block, Path(tmp) / "m", executor=ProcessExecutor(n), plant=args.plant
+            ).doc
         wall = doc["run"]["wall_time_s"]
         per_pass = np.array([p["wall_s"] for p in doc["passes"]])
         cpu = sum(p["cpu_s"] for p in doc["passes"])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vinespray.mission.block import Block, BlockRow, Refill, Vehicle
-from vinespray.mission.mission import mission_document, pass_tasks
+from vinespray.mission.mission import mission_result, pass_tasks
 from vinespray.mission.plan import (
     block_passes,
     mirror_row,
@@ -144,9 +144,18 @@ def test_refill_leg_and_totals_add_up() -> None:
             [10.0, 20.0, 30.0, 40.0, 50.0, 60.0], [0.4, 0.4, 0.4, 0.7, 0.2, 0.5], strict=True
         )
     ]
-    doc = mission_document(block, passes, pass_tasks(block, passes), results)
+    mission = mission_result(block, passes, pass_tasks(block, passes), results)
+    doc = mission.doc
     assert [p["refill_before"] for p in doc["passes"]] == [False, False, True, True, False, True]
     legs = doc["legs"]
+    # the result carries the plan and the route the document was added up on (the report's map
+    # draws them): the same as planning and routing again with the document's refills
+    assert mission.passes == tuple(passes) and mission.block is block
+    refills = [p["order"] for p in doc["passes"] if p["refill_before"]]
+    assert mission.legs == tuple(route(block, passes, refills))
+    assert [(leg.kind, leg.before, leg.distance_m, leg.time_s) for leg in mission.legs] == [
+        (x["kind"], x["before"], x["distance_m"], x["time_s"]) for x in legs
+    ]
     # before pass 2 (r1/left, +x from (0, 3.75)): from r2/right's end (0, 3.75) to the station
     # (-4, 0) and back, 7.75 m each way, and 60 s of refilling
     assert legs[2]["kind"] == "refill"
@@ -170,7 +179,7 @@ def test_refill_leg_and_totals_add_up() -> None:
 def test_failed_pass_is_left_out_of_the_totals() -> None:
     block = make_block([(True, False)])
     passes = plan(block)
-    doc = mission_document(block, passes, pass_tasks(block, passes), [{"error": "boom"}])
+    doc = mission_result(block, passes, pass_tasks(block, passes), [{"error": "boom"}]).doc
     assert doc["complete"] is False
     assert doc["failed"] == [{"row": "r0", "side": "left", "error": "boom"}]
     assert doc["totals"]["spray_time_s"] == 0.0

@@ -22,6 +22,7 @@ from vinespray.mission.mission import (
     MISSION_JSON,
     PASSES_DIR,
     MissionError,
+    MissionResult,
     PassTask,
     execute,
     run_mission,
@@ -35,11 +36,16 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT / "src")}
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+def reference_mission(tmp_path_factory: pytest.TempPathFactory) -> MissionResult:
     """The tiny block in this process, uninterrupted."""
     out = tmp_path_factory.mktemp("ref") / "mission"
-    doc = run_mission(load_block(TINY), out, executor=SerialExecutor(), plant="kinematic")
-    return doc
+    return run_mission(load_block(TINY), out, executor=SerialExecutor(), plant="kinematic")
+
+
+@pytest.fixture(scope="module")
+def reference(reference_mission: MissionResult) -> dict[str, Any]:
+    """Its ``mission.json`` content."""
+    return reference_mission.doc
 
 
 def test_reference_mission(reference: dict[str, Any]) -> None:
@@ -67,7 +73,7 @@ def test_reference_mission(reference: dict[str, Any]) -> None:
 def test_process_pool_gives_the_same_mission(reference: dict[str, Any], tmp_path: Path) -> None:
     doc = run_mission(
         load_block(TINY), tmp_path / "m", executor=ProcessExecutor(2), plant="kinematic"
-    )
+    ).doc
     assert strip_run(doc) == strip_run(reference)
     assert doc["run"]["executor"] == "2 local worker processes"
 
@@ -82,7 +88,7 @@ def test_ray_local_cluster_gives_the_same_mission(
     try:
         doc = run_mission(
             load_block(TINY), tmp_path / "m", executor=RayExecutor(), plant="kinematic"
-        )
+        ).doc
     finally:
         ray.shutdown()
     assert strip_run(doc) == strip_run(reference)
@@ -213,8 +219,21 @@ def test_out_directory_is_checked(tmp_path: Path) -> None:
     assert (tmp_path / "mine.txt").exists()
 
 
-def test_write_mission_outputs(reference: dict[str, Any], tmp_path: Path) -> None:
-    paths = write_mission(load_block(TINY), reference, tmp_path)
+def test_write_mission_outputs(
+    reference_mission: MissionResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vinespray.mission.plan
+    import vinespray.mission.report
+
+    def planned_again(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the report planned or routed the block again")
+
+    # the report draws the mission's own passes and legs
+    for module in (vinespray.mission.plan, vinespray.mission.report):
+        for name in ("plan", "route", "block_passes"):
+            monkeypatch.setattr(module, name, planned_again, raising=False)
+    reference = reference_mission.doc
+    paths = write_mission(reference_mission, tmp_path)
     assert [p.name for p in paths] == ["mission.json", "report.md", "map.png"]
     assert json.loads(paths[0].read_text()) == json.loads(json.dumps(reference))
     assert paths[2].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -241,7 +260,7 @@ def test_without_resume_a_previous_mission_is_started_again(
     stale.write_text("{}")
     other = out / PASSES_DIR / "notes.txt"
     other.write_text("mine")
-    doc = run_mission(load_block(TINY), out, executor=SerialExecutor(), plant="kinematic")
+    doc = run_mission(load_block(TINY), out, executor=SerialExecutor(), plant="kinematic").doc
     assert not stale.exists() and other.exists()  # only its own pass files are removed
     assert doc["run"]["passes_simulated"] == 3
     assert strip_run(doc) == strip_run(reference)

@@ -79,7 +79,7 @@ def cmd_mission(args: argparse.Namespace) -> int:
     executor = _executor(args)
     progress = _progress(f"{block.name}: passes", args.quiet)
     try:
-        doc = run_mission(
+        mission = run_mission(
             block,
             args.out,
             executor=executor,
@@ -90,7 +90,8 @@ def cmd_mission(args: argparse.Namespace) -> int:
         )
     finally:
         progress.close()
-    write_mission(block, doc, args.out)
+    write_mission(mission, args.out)
+    doc = mission.doc
     t = doc["totals"]
     run = doc["run"]
     n_failed = len(doc["failed"])

@@ -3,9 +3,12 @@
 :func:`run_mission` plans the passes (:mod:`vinespray.mission.plan`), simulates those the store
 does not hold yet on an executor (:mod:`vinespray.mission.executors`), stores each finished pass
 as soon as it arrives, places the refills from the passes' liquid and returns the
-``mission.json`` content. A pass's result is keyed by a hash of everything it depends on (the
-row as simulated, every setting, its seed, the vinespray version), so a resumed mission reuses
-exactly the passes an uninterrupted one would compute, and the same inputs give the same file.
+``mission.json`` content with the plan and the route it was added up on (a
+:class:`MissionResult`: :func:`vinespray.mission.report.write_mission` draws those very passes
+and legs, it does not plan again). A pass's result is keyed by a hash of everything it depends
+on (the row as simulated, every setting, its seed, the vinespray version), so a resumed mission
+reuses exactly the passes an uninterrupted one would compute, and the same inputs give the same
+file.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import logging
 import re
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +32,7 @@ from vinespray.errors import VinesprayError, one_line
 from vinespray.io_util import atomic_write
 from vinespray.mission.block import Block
 from vinespray.mission.executors import Executor, SerialExecutor
-from vinespray.mission.plan import Pass, place_refills, plan, route, totals
+from vinespray.mission.plan import Leg, Pass, place_refills, plan, route, totals
 from vinespray.mission.run_pass import run_pass
 from vinespray.row.io import row_to_mapping
 from vinespray.row.model import Row
@@ -57,6 +60,17 @@ class PassTask:
     label: str
     row: Row
     config: RunConfig
+
+
+@dataclass(frozen=True)
+class MissionResult:
+    """A mission's outcome: the ``mission.json`` content ``doc`` and the plan (``passes``, in
+    the order driven) and route (``legs``, with their drawn paths) it was added up on."""
+
+    block: Block = field(repr=False)
+    passes: tuple[Pass, ...] = field(repr=False)
+    legs: tuple[Leg, ...] = field(repr=False)
+    doc: dict[str, Any] = field(repr=False)
 
 
 def execute(task: PassTask) -> dict[str, Any]:
@@ -173,9 +187,9 @@ def run_mission(
     config: RunConfig | None = None,
     plant: str | None = None,
     progress: Callable[[float], None] | None = None,
-) -> dict[str, Any]:
+) -> MissionResult:
     """Plan, simulate and add up ``block``; finished passes are stored under ``out/passes/`` as
-    they arrive. Returns the ``mission.json`` content (not written; see
+    they arrive. Returns the ``mission.json`` content with its plan and route (not written; see
     :func:`vinespray.mission.report.write_mission`). ``progress(fraction)`` after each pass."""
     wall0 = time.perf_counter()
     out = Path(out)
@@ -204,7 +218,8 @@ def run_mission(
         if progress is not None:
             progress(done / max(len(tasks), 1))
     final = [r if r is not None else {"error": "not run"} for r in results]
-    doc = mission_document(block, passes, tasks, final)
+    mission = mission_result(block, passes, tasks, final)
+    doc = mission.doc
     doc["run"] = {
         "executor": executor.description,
         "wall_time_s": time.perf_counter() - wall0,
@@ -214,16 +229,17 @@ def run_mission(
     }
     for i in range(len(passes)):
         doc["passes"][i]["reused"] = i not in todo
-    return doc
+    return mission
 
 
-def mission_document(
+def mission_result(
     block: Block,
     passes: list[Pass],
     tasks: list[PassTask],
     results: list[dict[str, Any]],
-) -> dict[str, Any]:
-    """The ``mission.json`` content (without its ``run`` section) from each pass's result."""
+) -> MissionResult:
+    """The ``mission.json`` content (without its ``run`` section) from each pass's result, with
+    ``passes`` and the route placed between them from the passes' liquid."""
     # a failed pass sprays nothing and takes no time in the totals
     liquid = [0.0 if "error" in r else float(r["liquid_l"]) for r in results]
     times = [0.0 if "error" in r else float(r["time_s"]) for r in results]
@@ -255,7 +271,7 @@ def mission_document(
         for p, r in zip(passes, results, strict=True)
         if "error" in r
     ]
-    return {
+    doc = {
         "block": block_summary(block),
         "complete": not failed,
         "passes": rows,
@@ -272,6 +288,7 @@ def mission_document(
         "failed": failed,
         "warnings": warnings,
     }
+    return MissionResult(block=block, passes=tuple(passes), legs=tuple(legs), doc=doc)
 
 
 def block_summary(block: Block) -> dict[str, Any]:

@@ -6,29 +6,30 @@ Each file is written atomically; the pass files under ``passes/`` stay for ``--r
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from vinespray.io_util import atomic_write
 from vinespray.mission.block import Block
-from vinespray.mission.mission import MISSION_JSON
-from vinespray.mission.plan import Leg, Pass, plan, route
+from vinespray.mission.mission import MISSION_JSON, MissionResult
+from vinespray.mission.plan import Leg, Pass
 
 MAP_PNG = "map.png"
 REPORT_MD = "report.md"
 COVERAGE_RANGE = (0.95, 1.0)  # the map's colour scale
 
 
-def write_mission(block: Block, doc: dict[str, Any], out: str | Path) -> list[Path]:
-    """Write ``mission.json``, ``report.md`` and ``map.png`` of ``doc`` into ``out``."""
+def write_mission(mission: MissionResult, out: str | Path) -> list[Path]:
+    """Write ``mission.json``, ``report.md`` and ``map.png`` of ``mission`` into ``out``; the
+    map draws the mission's own passes and legs (not planned again)."""
     out = Path(out)
+    doc = mission.doc
     paths = [out / MISSION_JSON, out / REPORT_MD, out / MAP_PNG]
     with atomic_write(paths[0]) as fh:
         json.dump(doc, fh, indent=1)
         fh.write("\n")
-    passes = plan(block)
-    legs = route(block, passes, [p["order"] for p in doc["passes"] if p["refill_before"]])
-    write_map(block, passes, legs, doc, paths[2])
+    write_map(mission.block, mission.passes, mission.legs, doc, paths[2])
     with atomic_write(paths[1]) as fh:
         fh.write(report_markdown(doc))
     return paths
@@ -105,7 +106,11 @@ def report_markdown(doc: dict[str, Any]) -> str:
 
 
 def write_map(
-    block: Block, passes: list[Pass], legs: list[Leg], doc: dict[str, Any], path: Path
+    block: Block,
+    passes: Sequence[Pass],
+    legs: Sequence[Leg],
+    doc: dict[str, Any],
+    path: Path,
 ) -> None:
     """The block seen from above: rows, each pass coloured by its coverage with an arrow in its
     direction (grey: failed), the headland route and the refill trips."""
