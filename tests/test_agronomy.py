@@ -132,3 +132,20 @@ def test_metrics_mapping_has_the_cards_summary():
     assert cards["card_mm"] == [26.0, 76.0]
     assert 0.0 < cards["coverage"]["min"] <= cards["coverage"]["mean"] < 1.0
     assert "applied_l_per_ha_ground" not in m  # no row spacing given
+
+
+def test_metrics_use_the_deposits_own_foliage_area_and_liquid():
+    """One source of truth: the foliage area and the liquid on the foliage are the Deposit's
+    (``foliage_area_m2``, ``liquid_on_foliage_l``), to the bit, for an uneven deposit."""
+    rng = np.random.default_rng(7)
+    dose = rng.uniform(0.0, 0.04, FOLIAGE.shape)
+    dep = deposit(dose, sprayed=1.2 * float(dose.sum() * GRID.cell_area))
+    m = agronomic_metrics(dep, row=ROW)
+    assert m["foliage_area_m2"] == dep.foliage_area_m2 == pytest.approx(0.5)
+    assert m["on_foliage_l_per_ha_lwa"] == dep.liquid_on_foliage_l / dep.foliage_area_m2 * 1e4
+    assert m["off_target"]["on_foliage"] == dep.liquid_on_foliage_l / dep.liquid_sprayed_l
+    # by hand: the foliage share of each cell times its dose and area
+    on_by_hand = sum(
+        FOLIAGE[i, j] * dose[i, j] * GRID.cell_area for i in range(GRID.nz) for j in range(GRID.nx)
+    )
+    assert dep.liquid_on_foliage_l == pytest.approx(on_by_hand, rel=1e-12)

@@ -132,7 +132,7 @@ def off_target(dep: Deposit, row: Row) -> dict[str, float]:
     x, z = grid.x, grid.z
     lower, upper = row.band(x)  # (nx,), NaN in gaps and beyond the ends
     off = dep.dose * (1.0 - dep.foliage) * area  # [L] per cell off the foliage
-    on = float((dep.dose * dep.foliage).sum() * area)
+    on = dep.liquid_on_foliage_l
     in_gap = ~np.isfinite(lower)
     mid = np.where(in_gap, 0.0, 0.5 * (lower + upper))
     above_cell = (z[:, None] >= mid[None, :]) & ~in_gap[None, :]
@@ -240,7 +240,7 @@ def agronomic_metrics(
       [0, 1] and droplet density [1/cm^2] (:func:`wsp_cards`).
     """
     d = dose or DoseConfig()
-    area = float(dep.foliage.sum() * dep.grid.cell_area)
+    area = dep.foliage_area_m2
     require(area > 0, "foliage", area, "the grid holds no foliage")
     sprayed = dep.liquid_sprayed_l
     out: dict[str, Any] = {
