@@ -25,16 +25,21 @@ def test_ply_binary_and_ascii(tmp_path):
         np.testing.assert_allclose(read_cloud(path), PTS, atol=1e-6)
 
 
-def test_las_and_laz(tmp_path):
+def _write_las(path):
+    """``PTS`` as a LAS or LAZ file (by the suffix), millimetre scale."""
     laspy = pytest.importorskip("laspy")
+    header = laspy.LasHeader(point_format=3, version="1.2")
+    header.scales = np.array([0.001, 0.001, 0.001])
+    header.offsets = np.zeros(3)
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = PTS[:, 0], PTS[:, 1], PTS[:, 2]
+    las.write(str(path))
+
+
+def test_las_and_laz(tmp_path):
     for suffix in (".las", ".laz"):
-        header = laspy.LasHeader(point_format=3, version="1.2")
-        header.scales = np.array([0.001, 0.001, 0.001])
-        header.offsets = np.zeros(3)
-        las = laspy.LasData(header)
-        las.x, las.y, las.z = PTS[:, 0], PTS[:, 1], PTS[:, 2]
         path = tmp_path / f"c{suffix}"
-        las.write(str(path))
+        _write_las(path)
         np.testing.assert_allclose(read_cloud(path), PTS, atol=1e-3)
 
 
@@ -142,3 +147,60 @@ def test_fuzz_xyz_never_crashes(text):
         assert "\n" not in str(exc)
     else:
         assert out.ndim == 2 and out.shape[1] == 3
+
+
+# ------------------------------------------------------------------- each file is read once
+
+
+def _write_every_format(tmp_path):
+    """The paths of ``PTS`` in each binary format and as XYZ text."""
+    from pypcd4 import Encoding, PointCloud
+
+    paths = []
+    for binary in (True, False):
+        paths.append(tmp_path / f"c{binary}.ply")
+        write_ply(paths[-1], PTS, binary=binary)
+    pc = PointCloud.from_xyz_points(PTS.astype(np.float32))
+    for enc in (Encoding.ASCII, Encoding.BINARY, Encoding.BINARY_COMPRESSED):
+        paths.append(tmp_path / f"c_{enc.value}.pcd")
+        pc.save(paths[-1], encoding=enc)
+    for suffix in (".las", ".laz"):
+        paths.append(tmp_path / f"c{suffix}")
+        _write_las(paths[-1])
+    paths.append(tmp_path / "c.xyz")
+    paths[-1].write_text("".join(f"{x} {y} {z}\n" for x, y, z in PTS))
+    return paths
+
+
+def test_each_cloud_file_is_opened_once(tmp_path, monkeypatch):
+    """The readers hand the library the file they opened: no second read of the same file
+    (the errors' check and the library's read were two)."""
+    import builtins
+    import io
+
+    paths = _write_every_format(tmp_path)
+    opened: list[str] = []
+    real_open = builtins.open
+
+    def spy_open(file, *args, **kwargs):
+        opened.append(str(file))
+        return real_open(file, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", spy_open)
+    monkeypatch.setattr(io, "open", spy_open)  # what pathlib's read_bytes opens with
+    for path in paths:
+        opened.clear()
+        got = read_cloud(path)
+        assert opened.count(str(path)) == 1, (path.name, opened)
+        np.testing.assert_allclose(got, PTS, atol=1e-3)
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".pcd", ".las", ".xyz"])
+def test_unreadable_and_folder_errors_are_unchanged(tmp_path, suffix):
+    """Opening the file for the library gives the one-line errors reading its bytes gave."""
+    with pytest.raises(CloudError, match=rf"^{tmp_path / ('none' + suffix)}: no such file$"):
+        read_cloud(tmp_path / f"none{suffix}")
+    (tmp_path / "a_file").write_text("")
+    inside = tmp_path / "a_file" / f"c{suffix}"
+    with pytest.raises(CloudError, match=rf"^{inside}: cannot read: Not a directory$"):
+        read_cloud(inside)

@@ -130,21 +130,43 @@ def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
         raise
 
 
+def _unreadable(
+    exc: OSError, path: str | os.PathLike[str], *, what: str, error: type[Exception], folder: str
+) -> Exception:
+    """The one-line ``error`` for ``exc``, raised opening or reading the file ``path``."""
+    source = str(path)
+    if isinstance(exc, FileNotFoundError):
+        return error(f"{source}: no such {what}")
+    if isinstance(exc, IsADirectoryError):
+        return error(f"{source}: {folder or f'is a folder, not a {what}'}")
+    return error(f"{source}: cannot read: {exc.strerror or exc}")
+
+
 def read_bytes(
     path: str | os.PathLike[str], *, what: str, error: type[Exception], folder: str = ""
 ) -> bytes:
     """The bytes of the file ``path``; a missing or unreadable file raises ``error`` with one
     line naming it as ``what`` (e.g. "row file"); ``folder`` says what a folder given instead
     lacks (default: it is not a ``what``)."""
-    source = str(path)
     try:
         return Path(path).read_bytes()
-    except FileNotFoundError:
-        raise error(f"{source}: no such {what}") from None
-    except IsADirectoryError:
-        raise error(f"{source}: {folder or f'is a folder, not a {what}'}") from None
     except OSError as exc:
-        raise error(f"{source}: cannot read: {exc.strerror or exc}") from None
+        raise _unreadable(exc, path, what=what, error=error, folder=folder) from None
+
+
+@contextlib.contextmanager
+def open_binary(
+    path: str | os.PathLike[str], *, what: str, error: type[Exception], folder: str = ""
+) -> Iterator[IO[bytes]]:
+    """``path`` open for reading bytes, for a library that reads a file object (so that the file
+    is read once, by it); a missing or unreadable file raises ``error`` as :func:`read_bytes`
+    does."""
+    try:
+        fh = open(path, "rb")
+    except OSError as exc:
+        raise _unreadable(exc, path, what=what, error=error, folder=folder) from None
+    with fh:
+        yield fh
 
 
 def read_text(path: str | os.PathLike[str], *, what: str, error: type[Exception]) -> str:

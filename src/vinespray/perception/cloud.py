@@ -19,18 +19,20 @@ Every problem raises :class:`CloudError` with a one-line message naming the file
 
 from __future__ import annotations
 
+import contextlib
 import io
 import logging
 import os
 import re
 import warnings
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 from numpy.typing import NDArray
 
 from vinespray.errors import VinesprayError, squash
-from vinespray.io_util import read_bytes
+from vinespray.io_util import open_binary, read_bytes
 
 log = logging.getLogger(__name__)
 
@@ -50,10 +52,19 @@ class CloudError(VinesprayError):
     """A point cloud or a transform file cannot be used (file, place and value named)."""
 
 
+_FOLDER = f"is a directory without {SCAN_CLOUD}"
+
+
 def _read_bytes(path: Path) -> bytes:
-    return read_bytes(
-        path, what="file", error=CloudError, folder=f"is a directory without {SCAN_CLOUD}"
-    )
+    return read_bytes(path, what="file", error=CloudError, folder=_FOLDER)
+
+
+def _open(path: Path) -> contextlib.AbstractContextManager[IO[bytes]]:
+    """The file open for its reader library, which reads it once (a missing or unreadable file:
+    the same one-line errors as :func:`_read_bytes`). A file object, not an ``io.BytesIO`` of
+    the bytes: plyfile memory-maps a real file but reads a BytesIO value by value (measured with
+    plyfile 1.1: 0.9 s instead of 1 ms for 200 000 binary points)."""
+    return open_binary(path, what="file", error=CloudError, folder=_FOLDER)
 
 
 # ------------------------------------------------------------------------------------- text
@@ -129,11 +140,11 @@ def _read_text_cloud(path: Path) -> FloatArray:
 def _read_ply(path: Path) -> FloatArray:
     import plyfile
 
-    _read_bytes(path)  # the same errors as the other readers for missing/unreadable files
-    try:
-        ply = plyfile.PlyData.read(str(path))
-    except Exception as exc:  # plyfile raises PlyParseError, ValueError, struct.error, ...
-        raise CloudError(f"{path}: not a readable PLY file ({_one_line(exc)})") from None
+    with _open(path) as fh:
+        try:
+            ply = plyfile.PlyData.read(fh)
+        except Exception as exc:  # plyfile raises PlyParseError, ValueError, struct.error, ...
+            raise CloudError(f"{path}: not a readable PLY file ({_one_line(exc)})") from None
     try:
         vertex = ply["vertex"]
     except KeyError:
@@ -148,11 +159,11 @@ def _read_ply(path: Path) -> FloatArray:
 def _read_pcd(path: Path) -> FloatArray:
     from pypcd4 import PointCloud
 
-    _read_bytes(path)
-    try:
-        pc = PointCloud.from_path(path)
-    except Exception as exc:  # pypcd4 raises ValueError, pydantic errors, ...
-        raise CloudError(f"{path}: not a readable PCD file ({_one_line(exc)})") from None
+    with _open(path) as fh:
+        try:
+            pc = PointCloud.from_fileobj(fh)  # type: ignore[arg-type]  # any binary file
+        except Exception as exc:  # pypcd4 raises ValueError, pydantic errors, ...
+            raise CloudError(f"{path}: not a readable PCD file ({_one_line(exc)})") from None
     missing = [k for k in "xyz" if k not in pc.fields]
     if missing:
         raise CloudError(f"{path}: PCD has no field {', '.join(missing)}")
@@ -166,18 +177,19 @@ def _read_las(path: Path) -> FloatArray:
         raise CloudError(
             f"{path}: reading LAS/LAZ needs laspy: pip install 'vinespray[las]'"
         ) from None
-    _read_bytes(path)
-    try:
-        las = laspy.read(str(path))
-    except laspy.errors.LaspyException as exc:
-        text = _one_line(exc)
-        if "backend" in text.lower() or ("laz" in text.lower() and "decompress" in text.lower()):
-            raise CloudError(
-                f"{path}: reading LAZ needs a laspy backend: pip install 'vinespray[las]'"
-            ) from None
-        raise CloudError(f"{path}: not a readable LAS/LAZ file ({text})") from None
-    except Exception as exc:
-        raise CloudError(f"{path}: not a readable LAS/LAZ file ({_one_line(exc)})") from None
+    with _open(path) as fh:
+        try:
+            las = laspy.read(fh)
+        except laspy.errors.LaspyException as exc:
+            text = _one_line(exc)
+            lower = text.lower()
+            if "backend" in lower or ("laz" in lower and "decompress" in lower):
+                raise CloudError(
+                    f"{path}: reading LAZ needs a laspy backend: pip install 'vinespray[las]'"
+                ) from None
+            raise CloudError(f"{path}: not a readable LAS/LAZ file ({text})") from None
+        except Exception as exc:
+            raise CloudError(f"{path}: not a readable LAS/LAZ file ({_one_line(exc)})") from None
     return np.column_stack(
         [np.asarray(las.x, dtype=np.float64), np.asarray(las.y), np.asarray(las.z)]
     ).astype(np.float64)
