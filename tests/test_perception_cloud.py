@@ -204,3 +204,29 @@ def test_unreadable_and_folder_errors_are_unchanged(tmp_path, suffix):
     inside = tmp_path / "a_file" / f"c{suffix}"
     with pytest.raises(CloudError, match=rf"^{inside}: cannot read: Not a directory$"):
         read_cloud(inside)
+
+
+# ------------------------------------------------------------ text files: io_util.read_text
+
+
+@pytest.mark.parametrize("read", [read_cloud, read_transform], ids=["xyz", "transform"])
+def test_non_utf8_text_is_one_line_naming_the_byte(tmp_path, read):
+    path = tmp_path / "t.xyz"
+    path.write_bytes(b"0 1 2\n1 2 \xff\n")
+    with pytest.raises(CloudError) as info:
+        read(path)
+    assert str(info.value) == f"{path}: byte 10: not UTF-8 text"
+
+
+def test_text_files_may_start_with_a_byte_order_mark(tmp_path):
+    (tmp_path / "c.xyz").write_bytes(b"\xef\xbb\xbf0 1 2\n3 4 5\n")
+    np.testing.assert_array_equal(read_cloud(tmp_path / "c.xyz"), [[0, 1, 2], [3, 4, 5]])
+    (tmp_path / "t.txt").write_bytes(b"\xef\xbb\xbf" + b"1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
+    np.testing.assert_array_equal(read_transform(tmp_path / "t.txt"), np.eye(4))
+
+
+def test_missing_or_folder_transform_is_named(tmp_path):
+    with pytest.raises(CloudError, match=r": no such transform file$"):
+        read_transform(tmp_path / "none.txt")
+    with pytest.raises(CloudError, match=r": is a folder, not a transform file$"):
+        read_transform(tmp_path)

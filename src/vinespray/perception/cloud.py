@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vinespray.errors import VinesprayError, squash
-from vinespray.io_util import open_binary, read_bytes
+from vinespray.io_util import open_binary, read_text
 
 log = logging.getLogger(__name__)
 
@@ -55,15 +55,11 @@ class CloudError(VinesprayError):
 _FOLDER = f"is a directory without {SCAN_CLOUD}"
 
 
-def _read_bytes(path: Path) -> bytes:
-    return read_bytes(path, what="file", error=CloudError, folder=_FOLDER)
-
-
 def _open(path: Path) -> contextlib.AbstractContextManager[IO[bytes]]:
-    """The file open for its reader library, which reads it once (a missing or unreadable file:
-    the same one-line errors as :func:`_read_bytes`). A file object, not an ``io.BytesIO`` of
-    the bytes: plyfile memory-maps a real file but reads a BytesIO value by value (measured with
-    plyfile 1.1: 0.9 s instead of 1 ms for 200 000 binary points)."""
+    """The file open for its reader library, which reads it once (a missing or unreadable
+    file: the one-line errors of :func:`vinespray.io_util.read_bytes`). A file object, not an
+    ``io.BytesIO`` of the bytes: plyfile memory-maps a real file but reads a BytesIO value by
+    value (measured with plyfile 1.1: 0.9 s instead of 1 ms for 200 000 binary points)."""
     return open_binary(path, what="file", error=CloudError, folder=_FOLDER)
 
 
@@ -124,14 +120,7 @@ def _parse_xyz_lines(text: str, source: str) -> FloatArray:
 
 
 def _read_text_cloud(path: Path) -> FloatArray:
-    data = _read_bytes(path)
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise CloudError(
-            f"{path}: byte {exc.start}: not UTF-8 text (an XYZ file is text)"
-        ) from None
-    return parse_xyz(text, source=str(path))
+    return parse_xyz(read_text(path, what="file", error=CloudError), source=str(path))
 
 
 # ------------------------------------------------------------------------------ binary formats
@@ -208,13 +197,7 @@ def read_transform(path: str | os.PathLike[str]) -> FloatArray:
     (whitespace or commas, ``#`` comments). The last line must be ``0 0 0 1`` and the rotation
     proper (orthonormal, determinant +1, to 1e-6)."""
     source = Path(path)
-    data = _read_bytes(source)
-    try:
-        text = data.decode("utf-8-sig")
-    except UnicodeDecodeError:
-        raise CloudError(
-            f"{source}: not a text file (expected four lines of four numbers)"
-        ) from None
+    text = read_text(source, what="transform file", error=CloudError)
     lines = [ln.split("#", 1)[0] for ln in text.splitlines()]
     rows = [[c for c in _SPLIT.split(ln.strip()) if c] for ln in lines if ln.strip()]
     if len(rows) != 4 or any(len(r) != 4 for r in rows):
