@@ -177,3 +177,29 @@ def test_render_on_sloped_bumpy_ground_gives_heights_above_it(tmp_path):
     xs = np.concatenate([np.linspace(s.start + 0.02, s.end - 0.02, 200) for s in ROW.segments])
     (lo_f, up_f), (lo_t, up_t) = det.row.band(xs), ROW.band(xs)
     assert np.sqrt(np.mean(np.concatenate((lo_f - lo_t, up_f - up_t)) ** 2)) <= 0.03
+
+
+def test_leaf_turns_are_the_quaternion_product_they_replaced():
+    """The leaves' turns (scipy's Rotation) equal the product q_z(tilt) * q_y(theta) that the
+    scene wrote by hand, here composed with MuJoCo's own quaternion functions, to 1e-12; the
+    leaf boxes' corners are the turned half sizes."""
+    import mujoco
+
+    from vinespray.perception.scene import _box_mesh, _leaf_turns
+
+    rng = np.random.default_rng(4)
+    theta, tilt = rng.uniform(-0.5, 0.5, 40), rng.uniform(-0.5, 0.5, 40)
+    turns = _leaf_turns(theta, tilt)
+    for k in range(theta.size):
+        qy, qz, q, mat = np.empty(4), np.empty(4), np.empty(4), np.empty(9)
+        mujoco.mju_axisAngle2Quat(qy, np.array([0.0, 1.0, 0.0]), theta[k])
+        mujoco.mju_axisAngle2Quat(qz, np.array([0.0, 0.0, 1.0]), tilt[k])
+        mujoco.mju_mulQuat(q, qz, qy)
+        mujoco.mju_quat2Mat(mat, q)
+        np.testing.assert_allclose(turns[k].as_matrix(), mat.reshape(3, 3), rtol=0, atol=1e-12)
+    centres = rng.uniform(0, 2, (40, 3))
+    verts, faces = _box_mesh(centres, turns, (0.025, 0.002))
+    assert verts.shape == (320, 3) and faces.shape == (480, 3) and faces.max() == 319
+    local = np.einsum("nji,nkj->nki", turns.as_matrix(), verts.reshape(40, 8, 3) - centres[:, None])
+    np.testing.assert_allclose(np.abs(local), np.broadcast_to([0.025, 0.002, 0.025], local.shape),
+                               atol=1e-12)  # fmt: skip

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
 
 from vinespray.perception.synthetic import ground_height
 from vinespray.row.model import Row
@@ -69,21 +70,10 @@ class SceneConfig:
         )
 
 
-def _quat_yz(theta: FloatArray, tilt: FloatArray) -> FloatArray:
-    """(n, 4) quaternions: a turn ``theta`` about y (in the canopy plane), then ``tilt`` about
-    z (out of it) [rad]."""
-    qy = np.column_stack((np.cos(theta / 2), np.zeros_like(theta), np.sin(theta / 2), 0 * theta))
-    qz = np.column_stack((np.cos(tilt / 2), 0 * tilt, 0 * tilt, np.sin(tilt / 2)))
-    w1, x1, y1, z1 = qz.T
-    w2, x2, y2, z2 = qy.T
-    return np.column_stack(
-        (
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        )
-    )
+def _leaf_turns(theta: FloatArray, tilt: FloatArray) -> Rotation:
+    """n rotations: a turn ``theta`` about y (in the canopy plane), then ``tilt`` about z (out
+    of it) [rad], both about the fixed axes."""
+    return Rotation.from_euler("yz", np.column_stack((theta, tilt)))
 
 
 _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
@@ -95,26 +85,13 @@ _FACES = np.array(
 )  # fmt: skip
 
 
-def _rotation(quats: FloatArray) -> FloatArray:
-    """(n, 3, 3) rotation matrices of (n, 4) unit quaternions (w, x, y, z)."""
-    w, x, y, z = quats.T
-    return np.stack(
-        (
-            np.stack((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)), -1),
-            np.stack((2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)), -1),
-            np.stack((2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)), -1),
-        ),
-        axis=1,
-    )
-
-
 def _box_mesh(
-    centres: FloatArray, quats: FloatArray, half: tuple[float, float]
+    centres: FloatArray, turns: Rotation, half: tuple[float, float]
 ) -> tuple[FloatArray, NDArray[np.int64]]:
     """Vertices (8n, 3) and faces (12n, 3) of n thin boxes (leaves) of half sizes
-    (half[0], half[1], half[0]) at ``centres`` (n, 3), turned by ``quats`` (n, 4)."""
+    (half[0], half[1], half[0]) at ``centres`` (n, 3), turned by the n ``turns``."""
     corners = _CORNERS * np.array([half[0], half[1], half[0]])
-    verts = np.einsum("nij,kj->nki", _rotation(quats), corners) + centres[:, None, :]
+    verts = np.einsum("nij,kj->nki", turns.as_matrix(), corners) + centres[:, None, :]
     faces = _FACES[None, :, :] + 8 * np.arange(len(centres))[:, None, None]
     return verts.reshape(-1, 3), faces.reshape(-1, 3)
 
@@ -212,14 +189,16 @@ def build_scene(row: Row, cfg: SceneConfig | None = None, *, seed: int = 0) -> m
         leaves = leaves[(leaves[:, 0] > x0) & (leaves[:, 0] < x1)]
         zg = ground(leaves[:, 0], leaves[:, 1])
         leaves[:, 2] += zg
-        quats = _quat_yz(rng.uniform(-0.5, 0.5, len(leaves)), rng.uniform(-0.5, 0.5, len(leaves)))
+        turns = _leaf_turns(
+            rng.uniform(-0.5, 0.5, len(leaves)), rng.uniform(-0.5, 0.5, len(leaves))
+        )
         # one mesh per metre of row and colour: a draw call per leaf makes software rendering slow
         chunk = np.floor(leaves[:, 0]).astype(np.int64) * len(LEAF_RGBA) + rng.integers(
             0, len(LEAF_RGBA), len(leaves)
         )
         for key in np.unique(chunk):
             sel = chunk == key
-            verts, faces = _box_mesh(leaves[sel], quats[sel], (0.5 * cfg.leaf_size, 0.002))
+            verts, faces = _box_mesh(leaves[sel], turns[sel], (0.5 * cfg.leaf_size, 0.002))
             name = f"leaves_{len(spec.meshes)}"
             spec.add_mesh(
                 name=name,
