@@ -125,6 +125,12 @@ def test_scan_bags_hold_images_camera_info_tf_and_the_cloud(tmp_path):
             _, _, raw = next(reader.messages(connections=[conn]))
             img = reader.deserialize(raw, conn.msgtype)
             assert (img.height, img.width, img.encoding) == (36, 64, "16UC1")
+            # the bag's first depth0 image is the folder's first depth0 PNG, to the millimetre
+            png = Image.open(tmp_path / "s" / meta["frames"][0]["depth"])
+            assert meta["frames"][0]["camera"] == "depth0"
+            np.testing.assert_array_equal(
+                np.frombuffer(img.data.tobytes(), "<u2").reshape(36, 64), np.asarray(png)
+            )
             conn = next(c for c in reader.connections if c.topic == "/scan/cloud")
             _, _, raw = next(reader.messages(connections=[conn]))
             cloud = reader.deserialize(raw, conn.msgtype)
@@ -203,3 +209,14 @@ def test_leaf_turns_are_the_quaternion_product_they_replaced():
     local = np.einsum("nji,nkj->nki", turns.as_matrix(), verts.reshape(40, 8, 3) - centres[:, None])
     np.testing.assert_allclose(np.abs(local), np.broadcast_to([0.025, 0.002, 0.025], local.shape),
                                atol=1e-12)  # fmt: skip
+
+
+def test_frame_depth_in_millimetres():
+    """Metres to the 16-bit millimetres of the PNGs and bags: rounded, 0 kept as no data,
+    beyond 65.535 m clipped."""
+    from vinespray.perception.scan import Frame
+
+    depth = np.array([[0.0, 0.0004, 0.0006, 1.2344], [1.2356, 65.535, 70.0, -0.1]], np.float32)
+    frame = Frame(0, "depth0", 0.0, depth, np.zeros((2, 4, 3), np.uint8), np.eye(4))
+    assert frame.depth_mm.dtype == np.uint16
+    np.testing.assert_array_equal(frame.depth_mm, [[0, 0, 1, 1234], [1236, 65535, 65535, 0]])

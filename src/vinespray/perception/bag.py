@@ -17,13 +17,16 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 from vinespray.bagfile import Messages, Store, write_bag
+
+if TYPE_CHECKING:
+    from vinespray.perception.scan import Frame
 
 ROW_FRAME = "row"
 CLOUD_TOPIC = "/scan/cloud"
@@ -108,7 +111,7 @@ def _cloud(m: Messages, header: Any, points: NDArray[np.float64]) -> Any:
 
 
 def scan_messages(
-    frames: list[Any],
+    frames: list[Frame],
     cloud: NDArray[np.float64],
     intrinsics: dict[str, Any],
     m: Messages,
@@ -123,10 +126,9 @@ def scan_messages(
         t_end = max(t_end, t)
         optical = f"{f.camera}_optical"
         head = m.header(t, optical)
-        depth_mm = np.clip(np.round(f.depth * 1000.0), 0, 65535).astype(np.uint16)
         out.append(("/tf", t, _tf(m, m.header(t, ROW_FRAME), optical, f.row_from_camera)))
         out.append((f"/camera/{f.camera}/camera_info", t, _camera_info(m, head, intrinsics)))
-        out.append((f"/camera/{f.camera}/depth/image_raw", t, _image(m, head, depth_mm, "16UC1")))
+        out.append((f"/camera/{f.camera}/depth/image_raw", t, _image(m, head, f.depth_mm, "16UC1")))
         out.append((f"/camera/{f.camera}/color/image_raw", t, _image(m, head, f.color, "rgb8")))
     out.append((CLOUD_TOPIC, t_end, _cloud(m, m.header(t_end, ROW_FRAME), cloud)))
     return out
@@ -138,7 +140,7 @@ _TF_MESSAGE = {  # rosbags' ROS 1 type store lacks it
 
 
 def write_scan_bags(
-    frames: list[Any],
+    frames: list[Frame],
     cloud: NDArray[np.float64],
     intrinsics: dict[str, Any],
     out_dir: str | os.PathLike[str],

@@ -122,6 +122,12 @@ class Frame:
     color: NDArray[np.uint8]
     row_from_camera: FloatArray
 
+    @property
+    def depth_mm(self) -> NDArray[np.uint16]:
+        """(H, W) depth in whole millimetres (0 = no data), as the scan folder's depth PNGs and
+        the bags' ``16UC1`` images hold it."""
+        return np.clip(np.round(self.depth * 1000.0), 0, 65535).astype(np.uint16)
+
 
 def _noisy(depth: FloatArray, cfg: ScanConfig, rng: np.random.Generator) -> NDArray[np.float32]:
     """The noise model of the module docstring applied to a true depth image (H, W) [m]."""
@@ -314,8 +320,7 @@ def write_scan(
         entries = []
         for f in iter_frames(row, cfg, progress=progress):
             stem = f"{f.index:04d}_{f.camera}"
-            depth_mm = np.clip(np.round(f.depth * 1000.0), 0, 65535).astype(np.uint16)
-            _png(tmp / "depth" / f"{stem}.png", depth_mm)
+            _png(tmp / "depth" / f"{stem}.png", f.depth_mm)
             _png(tmp / "color" / f"{stem}.png", f.color)
             parts.append(voxel_thin(back_project(f.depth, cfg, f.row_from_camera), cfg.voxel))
             if bag:
