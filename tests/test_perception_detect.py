@@ -95,6 +95,7 @@ def test_each_kind_of_clutter_on_a_short_row(clutter):
     worst = clutter.outliers > 0 or clutter.missing > 0
     assert_matches(SHORT, det.row, rms=0.032 if worst else 0.025)
     assert abs(det.canopy_y - clutter.canopy_y) < 0.03
+    assert det.canopy_y == det.row.canopy_y  # one source: the detected row
     assert det.x.shape == det.density.shape == det.depth.shape
     assert np.all((det.density >= 0) & (det.density <= 1))
 
@@ -158,6 +159,18 @@ def test_the_real_lidar_scan():
     assert np.all((seg.upper >= 1.05) & (seg.upper <= 1.85)), seg.upper
     # the ground, trunk returns and the tractor's points (y near 0) are not foliage
     assert 0.45 <= det.y_window[0] and det.canopy_y > 0.5
+
+
+def test_a_detection_keeps_canopy_y_once_in_its_row():
+    """``Detection.canopy_y`` is the row's, not a second field that could disagree with it."""
+    import dataclasses
+
+    from vinespray.perception.detect import Detection
+
+    assert "canopy_y" not in {f.name for f in dataclasses.fields(Detection)}
+    det = detect_row(synthetic_cloud(SHORT, Clutter(), seed=2))
+    moved = dataclasses.replace(det, row=dataclasses.replace(det.row, canopy_y=1.25))
+    assert (det.canopy_y, moved.canopy_y) == (det.row.canopy_y, 1.25)
 
 
 def test_cli_detect_with_a_transform_and_csv_output(tmp_path, capsys):

@@ -163,7 +163,6 @@ class Detection:
     """What :func:`detect_row` found. Per-slice arrays have shape ``(S,)``."""
 
     row: Row  # the foliage boundaries, heights above the ground; row.canopy_y is set
-    canopy_y: float  # [m] the foliage's near face, distance from the path
     x: FloatArray  # [m] slice centres along the row
     density: FloatArray  # share of the band that returned points (0 in gaps)
     depth: FloatArray  # [m] foliage thickness across the row (0 in gaps)
@@ -172,6 +171,14 @@ class Detection:
     n_points: int  # points in the cloud
     n_foliage: int  # of which foliage of this row
     config: DetectConfig = field(default_factory=DetectConfig)
+
+    @property
+    def canopy_y(self) -> float:
+        """[m] the foliage's near face, distance from the path: the detected row's
+        ``canopy_y``."""
+        if self.row.canopy_y is None:
+            raise ValueError("Detection.row has no canopy_y")  # detect_row always sets it
+        return self.row.canopy_y
 
 
 # ------------------------------------------------------------------------------------ ground
@@ -675,7 +682,6 @@ def detect_row(
     )
     return Detection(
         row=row,
-        canopy_y=canopy_y,
         x=xs,
         density=density,
         depth=depth,
