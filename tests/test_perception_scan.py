@@ -220,3 +220,64 @@ def test_frame_depth_in_millimetres():
     frame = Frame(0, "depth0", 0.0, depth, np.zeros((2, 4, 3), np.uint8), np.eye(4))
     assert frame.depth_mm.dtype == np.uint16
     np.testing.assert_array_equal(frame.depth_mm, [[0, 0, 1, 1234], [1236, 65535, 65535, 0]])
+
+
+# ------------------------------------------------- the offscreen GL backend, across mujoco
+
+
+def _fake_layout(monkeypatch, *, gl_context, public):
+    """``mujoco.Renderer`` defined in a stand-in module holding ``gl_context`` (None: none, as
+    in a mujoco laid out otherwise) and ``mujoco.GLContext`` from the module ``public``."""
+    import sys
+    import types
+
+    import mujoco
+
+    renderer_module = types.ModuleType("fake_mujoco_renderer")
+    if gl_context is not None:
+        renderer_module.gl_context = gl_context
+    renderer = type("Renderer", (), {"__module__": renderer_module.__name__})
+    monkeypatch.setitem(sys.modules, renderer_module.__name__, renderer_module)
+    monkeypatch.setattr(mujoco, "Renderer", renderer)
+    monkeypatch.setattr(mujoco, "GLContext", type("GLContext", (), {"__module__": public}))
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+
+
+def test_offscreen_gl_swaps_the_context_class_the_renderer_creates(monkeypatch):
+    """mujoco 3.2's layout (``mujoco.renderer`` reading ``mujoco.gl_context.GLContext``) and the
+    installed one: a glfw context chosen at import is swapped for EGL where the Renderer
+    takes it from."""
+    import sys
+    import types
+
+    import mujoco
+
+    from vinespray.perception.scan import _offscreen_gl
+
+    egl = pytest.importorskip("mujoco.egl")
+    glfw_context = type("GLContext", (), {"__module__": "mujoco.glfw"})
+    old = types.SimpleNamespace(GLContext=glfw_context)
+    with monkeypatch.context() as patch:
+        _fake_layout(patch, gl_context=old, public="mujoco.glfw")
+        _offscreen_gl()
+        assert old.GLContext is egl.GLContext
+    source = sys.modules[mujoco.Renderer.__module__].gl_context  # the installed mujoco's
+    monkeypatch.setattr(source, "GLContext", glfw_context)
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    _offscreen_gl()
+    assert source.GLContext is egl.GLContext
+
+
+def test_offscreen_gl_on_a_mujoco_laid_out_otherwise(monkeypatch):
+    """No context module beside the Renderer: fine when the public ``mujoco.GLContext`` is the
+    backend wanted, else one line saying what to do."""
+    from vinespray.errors import VinesprayError
+    from vinespray.perception.scan import _offscreen_gl
+
+    _fake_layout(monkeypatch, gl_context=None, public="mujoco.egl")
+    _offscreen_gl()
+    _fake_layout(monkeypatch, gl_context=None, public="mujoco.glfw")
+    with pytest.raises(VinesprayError) as info:
+        _offscreen_gl()
+    text = str(info.value)
+    assert "\n" not in text and "cannot switch it to egl: set MUJOCO_GL=egl before" in text

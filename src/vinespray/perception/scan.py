@@ -22,10 +22,12 @@ thinned to one point per ``voxel`` cube), ``truth.yaml`` (the row scanned, with 
 
 from __future__ import annotations
 
+import importlib
 import json
 import logging
 import math
 import os
+import sys
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -34,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vinespray.errors import VinesprayError, one_line
 from vinespray.perception.scene import ROBOT_GROUP, SceneConfig, build_scene
 from vinespray.row.model import Row
 from vinespray.schema import require
@@ -178,23 +181,39 @@ def voxel_thin(points: FloatArray, voxel: float) -> FloatArray:
 
 
 def _offscreen_gl() -> None:
-    """Make MuJoCo's renderer use EGL (or ``$MUJOCO_GL``): the variable is read when mujoco is
-    first imported, which may have happened already (then its context class is swapped)."""
+    """Make MuJoCo's renderer use EGL (or ``$MUJOCO_GL``). mujoco reads the variable when it is
+    first imported, which has usually happened already (the scene imports it): then the GL
+    context class that ``mujoco.Renderer`` creates is swapped in the module it takes it from.
+    That module is found through the Renderer (``mujoco.gl_context`` in mujoco 3.2,
+    ``mujoco.rendering.classic.gl_context`` in 4.x), not by a path that moved; a mujoco laid
+    out otherwise, with another backend already chosen, is a one-line error."""
     wanted = os.environ.setdefault("MUJOCO_GL", "egl").lower()
     if wanted in ("egl", "osmesa"):
         os.environ.setdefault("PYOPENGL_PLATFORM", wanted)
-    from mujoco.rendering.classic import gl_context
+    import mujoco
 
-    if getattr(gl_context, "_MUJOCO_GL", wanted) == wanted:
+    source = getattr(sys.modules.get(mujoco.Renderer.__module__), "gl_context", None)
+    current = getattr(source, "GLContext", getattr(mujoco, "GLContext", None))
+    if wanted not in ("egl", "osmesa") or getattr(current, "__module__", "") == f"mujoco.{wanted}":
         return
-    if wanted == "egl":
-        from mujoco.egl import GLContext
-    elif wanted == "osmesa":
-        from mujoco.osmesa import GLContext
-    else:
-        return
-    gl_context.GLContext = GLContext
-    gl_context._MUJOCO_GL = wanted
+    if source is None:
+        raise _render_error(
+            f"mujoco {mujoco.__version__} chose its GL backend when first imported and "
+            f"vinespray cannot switch it to {wanted}: set MUJOCO_GL={wanted} before starting"
+        )
+    try:
+        backend = importlib.import_module(f"mujoco.{wanted}")
+    except Exception as exc:  # no libEGL / libOSMesa, or PyOpenGL without them
+        raise _render_error(one_line(exc)) from None
+    source.GLContext = backend.GLContext
+
+
+def _render_error(why: str) -> VinesprayError:
+    """The one-line error of a machine that cannot render offscreen."""
+    return VinesprayError(
+        f"offscreen rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')} ({why}); "
+        "install libegl1 and libgl1-mesa-dri, or libosmesa6 and set MUJOCO_GL=osmesa"
+    )
 
 
 def truth_row(row: Row, cfg: ScanConfig) -> Row:
@@ -239,13 +258,7 @@ def iter_frames(
     try:
         renderer = mujoco.Renderer(model, cfg.height, cfg.width, max_geom=model.ngeom + 100)
     except Exception as exc:  # no EGL / OSMesa: a set-up problem, said in one line
-        from vinespray.errors import VinesprayError
-
-        raise VinesprayError(
-            f"offscreen rendering failed with MUJOCO_GL={os.environ.get('MUJOCO_GL')} "
-            f"({type(exc).__name__}: {exc}); install libegl1 and libgl1-mesa-dri, or "
-            "libosmesa6 and set MUJOCO_GL=osmesa"
-        ) from None
+        raise _render_error(one_line(exc)) from None
     for flag in (
         mujoco.mjtRndFlag.mjRND_SHADOW,
         mujoco.mjtRndFlag.mjRND_REFLECTION,
