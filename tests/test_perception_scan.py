@@ -125,6 +125,12 @@ def test_scan_bags_hold_images_camera_info_tf_and_the_cloud(tmp_path):
             _, _, raw = next(reader.messages(connections=[conn]))
             img = reader.deserialize(raw, conn.msgtype)
             assert (img.height, img.width, img.encoding) == (36, 64, "16UC1")
+            # the bag's first depth0 image is the folder's first depth0 PNG, to the millimetre
+            png = Image.open(tmp_path / "s" / meta["frames"][0]["depth"])
+            assert meta["frames"][0]["camera"] == "depth0"
+            np.testing.assert_array_equal(
+                np.frombuffer(img.data.tobytes(), "<u2").reshape(36, 64), np.asarray(png)
+            )
             conn = next(c for c in reader.connections if c.topic == "/scan/cloud")
             _, _, raw = next(reader.messages(connections=[conn]))
             cloud = reader.deserialize(raw, conn.msgtype)
@@ -177,3 +183,101 @@ def test_render_on_sloped_bumpy_ground_gives_heights_above_it(tmp_path):
     xs = np.concatenate([np.linspace(s.start + 0.02, s.end - 0.02, 200) for s in ROW.segments])
     (lo_f, up_f), (lo_t, up_t) = det.row.band(xs), ROW.band(xs)
     assert np.sqrt(np.mean(np.concatenate((lo_f - lo_t, up_f - up_t)) ** 2)) <= 0.03
+
+
+def test_leaf_turns_are_the_quaternion_product_they_replaced():
+    """The leaves' turns (scipy's Rotation) equal the product q_z(tilt) * q_y(theta) that the
+    scene wrote by hand, here composed with MuJoCo's own quaternion functions, to 1e-12; the
+    leaf boxes' corners are the turned half sizes."""
+    import mujoco
+
+    from vinespray.perception.scene import _box_mesh, _leaf_turns
+
+    rng = np.random.default_rng(4)
+    theta, tilt = rng.uniform(-0.5, 0.5, 40), rng.uniform(-0.5, 0.5, 40)
+    turns = _leaf_turns(theta, tilt)
+    for k in range(theta.size):
+        qy, qz, q, mat = np.empty(4), np.empty(4), np.empty(4), np.empty(9)
+        mujoco.mju_axisAngle2Quat(qy, np.array([0.0, 1.0, 0.0]), theta[k])
+        mujoco.mju_axisAngle2Quat(qz, np.array([0.0, 0.0, 1.0]), tilt[k])
+        mujoco.mju_mulQuat(q, qz, qy)
+        mujoco.mju_quat2Mat(mat, q)
+        np.testing.assert_allclose(turns[k].as_matrix(), mat.reshape(3, 3), rtol=0, atol=1e-12)
+    centres = rng.uniform(0, 2, (40, 3))
+    verts, faces = _box_mesh(centres, turns, (0.025, 0.002))
+    assert verts.shape == (320, 3) and faces.shape == (480, 3) and faces.max() == 319
+    local = np.einsum("nji,nkj->nki", turns.as_matrix(), verts.reshape(40, 8, 3) - centres[:, None])
+    np.testing.assert_allclose(np.abs(local), np.broadcast_to([0.025, 0.002, 0.025], local.shape),
+                               atol=1e-12)  # fmt: skip
+
+
+def test_frame_depth_in_millimetres():
+    """Metres to the 16-bit millimetres of the PNGs and bags: rounded, 0 kept as no data,
+    beyond 65.535 m clipped."""
+    from vinespray.perception.scan import Frame
+
+    depth = np.array([[0.0, 0.0004, 0.0006, 1.2344], [1.2356, 65.535, 70.0, -0.1]], np.float32)
+    frame = Frame(0, "depth0", 0.0, depth, np.zeros((2, 4, 3), np.uint8), np.eye(4))
+    assert frame.depth_mm.dtype == np.uint16
+    np.testing.assert_array_equal(frame.depth_mm, [[0, 0, 1, 1234], [1236, 65535, 65535, 0]])
+
+
+# ------------------------------------------------- the offscreen GL backend, across mujoco
+
+
+def _fake_layout(monkeypatch, *, gl_context, public):
+    """``mujoco.Renderer`` defined in a stand-in module holding ``gl_context`` (None: none, as
+    in a mujoco laid out otherwise) and ``mujoco.GLContext`` from the module ``public``."""
+    import sys
+    import types
+
+    import mujoco
+
+    renderer_module = types.ModuleType("fake_mujoco_renderer")
+    if gl_context is not None:
+        renderer_module.gl_context = gl_context
+    renderer = type("Renderer", (), {"__module__": renderer_module.__name__})
+    monkeypatch.setitem(sys.modules, renderer_module.__name__, renderer_module)
+    monkeypatch.setattr(mujoco, "Renderer", renderer)
+    monkeypatch.setattr(mujoco, "GLContext", type("GLContext", (), {"__module__": public}))
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+
+
+def test_offscreen_gl_swaps_the_context_class_the_renderer_creates(monkeypatch):
+    """mujoco 3.2's layout (``mujoco.renderer`` reading ``mujoco.gl_context.GLContext``) and the
+    installed one: a glfw context chosen at import is swapped for EGL where the Renderer
+    takes it from."""
+    import sys
+    import types
+
+    import mujoco
+
+    from vinespray.perception.scan import _offscreen_gl
+
+    egl = pytest.importorskip("mujoco.egl")
+    glfw_context = type("GLContext", (), {"__module__": "mujoco.glfw"})
+    old = types.SimpleNamespace(GLContext=glfw_context)
+    with monkeypatch.context() as patch:
+        _fake_layout(patch, gl_context=old, public="mujoco.glfw")
+        _offscreen_gl()
+        assert old.GLContext is egl.GLContext
+    source = sys.modules[mujoco.Renderer.__module__].gl_context  # the installed mujoco's
+    monkeypatch.setattr(source, "GLContext", glfw_context)
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    _offscreen_gl()
+    assert source.GLContext is egl.GLContext
+
+
+def test_offscreen_gl_on_a_mujoco_laid_out_otherwise(monkeypatch):
+    """No context module beside the Renderer: fine when the public ``mujoco.GLContext`` is the
+    backend wanted, else one line saying what to do."""
+    from vinespray.errors import VinesprayError
+    from vinespray.perception.scan import _offscreen_gl
+
+    _fake_layout(monkeypatch, gl_context=None, public="mujoco.egl")
+    _offscreen_gl()
+    _fake_layout(monkeypatch, gl_context=None, public="mujoco.glfw")
+    with pytest.raises(VinesprayError) as info:
+        _offscreen_gl()
+    text = str(info.value)
+    assert "\n" not in text and "cannot switch it to egl: set MUJOCO_GL=egl before" in text
