@@ -63,26 +63,30 @@ class LaunchArg(NamedTuple):
     doc: str
 
 
-def launch_args(path: Path) -> list[LaunchArg]:
-    """The ``<arg>`` elements of the launch file at ``path`` (its top level)."""
+class LaunchFile(NamedTuple):
+    """What ``vinespray-ros launch`` needs of a launch file, read from it once."""
+
+    path: Path
+    args: tuple[LaunchArg, ...]  # its top-level ``<arg>`` elements
+    controllers: tuple[str, ...]  # names of its vinespray controller nodes (args="controller")
+
+
+def read_launch(path: Path) -> LaunchFile:
+    """The launch file at ``path``: its ``<arg>`` list and its controller nodes."""
     try:
         root = ElementTree.parse(path).getroot()
     except (OSError, ElementTree.ParseError) as exc:
         raise VinesprayError(f"{path}: not a launch file ({exc})") from None
-    return [
+    args = tuple(
         LaunchArg(a.get("name", ""), a.get("default", a.get("value")), a.get("doc", ""))
         for a in root.findall("arg")
-    ]
-
-
-def controller_nodes(path: Path) -> list[str]:
-    """Names of the launch file's vinespray controller nodes (``args="controller"``)."""
-    root = ElementTree.parse(path).getroot()
-    return [
+    )
+    controllers = tuple(
         n.get("name", "")
         for n in root.iter("node")
         if n.get("type") == "vinespray_node" and (n.get("args") or "").split()[:1] == ["controller"]
-    ]
+    )
+    return LaunchFile(path, args, controllers)
 
 
 def launch_help(path: Path | None = None) -> str:
@@ -97,7 +101,7 @@ def launch_help(path: Path | None = None) -> str:
     ]
     for file in [path] if path is not None else [LAUNCH_DIR / f for f in _launch_files()]:
         lines.append(f"{file.name}:")
-        for arg in launch_args(file):
+        for arg in read_launch(file).args:
             default = "(required)" if arg.default is None else f"[{arg.default!s}]"
             lines.append(f"  {arg.name + ':=':20s} {arg.doc} {default}".rstrip())
         lines.append("")
@@ -112,10 +116,10 @@ def _launch_path(name: str) -> Path:
     return path
 
 
-def _parse_launch(args: Sequence[str]) -> tuple[Path, dict[str, str]]:
+def _parse_launch(args: Sequence[str]) -> tuple[LaunchFile, dict[str, str]]:
     """The launch file and its ``name:=value`` arguments (paths made absolute), checked."""
-    path, rest = _launch_path(args[0]), _absolute_args(args[1:])
-    known = {a.name: a for a in launch_args(path)}
+    file, rest = read_launch(_launch_path(args[0])), _absolute_args(args[1:])
+    path, known = file.path, {a.name: a for a in file.args}
     values: dict[str, str] = {}
     for arg in rest:
         key, sep, value = arg.partition(":=")
@@ -129,7 +133,7 @@ def _parse_launch(args: Sequence[str]) -> tuple[Path, dict[str, str]]:
     for spec in known.values():
         if spec.default is None and spec.name not in values:
             raise VinesprayError(f"{path.name} needs {spec.name}:=... ({spec.doc})")
-    return path, values
+    return file, values
 
 
 def check_launch_inputs(values: dict[str, str]) -> None:
@@ -151,7 +155,7 @@ def launch(args: Sequence[str]) -> int:
     if any(a in ("-h", "--help") for a in args[1:]):
         print(launch_help(_launch_path(args[0])))
         return 0
-    path, values = _parse_launch(args)
+    file, values = _parse_launch(args)
     check_launch_inputs(values)
     if shutil.which("roslaunch") is None:
         raise VinesprayError("roslaunch not found: install ROS 1 (tools/install-ros.sh)")
@@ -159,10 +163,10 @@ def launch(args: Sequence[str]) -> int:
         p for p in (str(LAUNCH_DIR.parent), os.environ.get("ROS_PACKAGE_PATH", "")) if p
     )
     os.environ["VINESPRAY_PYTHON"] = sys.executable
-    return _run_roslaunch(path, [f"{k}:={v}" for k, v in values.items()])
+    return _run_roslaunch(file, [f"{k}:={v}" for k, v in values.items()])
 
 
-def _run_roslaunch(path: Path, argv: list[str]) -> int:
+def _run_roslaunch(file: LaunchFile, argv: list[str]) -> int:
     """roslaunch's own parent process (its Python API), ended when a controller node exits:
     none of the nodes is ``required`` (whose exit roslaunch reports as a "REQUIRED process has
     died!" failure banner even when it finished cleanly)."""
@@ -177,7 +181,7 @@ def _run_roslaunch(path: Path, argv: list[str]) -> int:
             f"ROS 1 is not available ({exc}); install it with tools/install-ros.sh"
         ) from None
 
-    controllers = controller_nodes(path)
+    path, controllers = file.path, file.controllers
     ended: list[int] = []
 
     class _Listener(roslaunch.pmon.ProcessListener):

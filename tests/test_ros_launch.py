@@ -1,0 +1,90 @@
+"""``vinespray-ros launch`` up to roslaunch, without ROS: the launch file read once, its
+arguments checked, and the launch ended by the controller node's exit (roslaunch's Python API
+stood in for by a fake that reports the controller's exit at once)."""
+
+from __future__ import annotations
+
+import sys
+import types
+from pathlib import Path
+from typing import Any, ClassVar
+from xml.etree import ElementTree
+
+import pytest
+
+from vinespray.ros import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT_ROW = ROOT / "tests" / "data" / "short_row.yaml"
+
+
+class _FakeParent:
+    """roslaunch.parent.ROSLaunchParent: on start, the controller node exits with ``code``."""
+
+    started: ClassVar[list[tuple[str, list[str]]]] = []
+    code: ClassVar[int] = 0
+
+    def __init__(self, uuid: str, files: list[tuple[str, list[str]]], **kw: Any) -> None:
+        self.files, self.listeners = files, kw["process_listeners"]
+        self.runner = types.SimpleNamespace(pm=types.SimpleNamespace(is_shutdown=False))
+
+    def start(self) -> None:
+        _FakeParent.started.extend(self.files)
+        node = "controller" if "sim.launch" in self.files[0][0] else "spray_controller"
+        for listener in self.listeners:
+            listener.process_died("sim_robot-1", 0)  # not a controller: the launch goes on
+            listener.process_died(f"{node}-2", _FakeParent.code)
+
+    def spin_once(self) -> None:
+        pass
+
+    def shutdown(self) -> None:
+        pass
+
+
+@pytest.fixture
+def fake_roslaunch(monkeypatch: pytest.MonkeyPatch) -> type[_FakeParent]:
+    """roslaunch's Python API replaced by :class:`_FakeParent`; the environment restored."""
+    modules = {n: types.ModuleType(n) for n in ("core", "parent", "pmon", "rlutil")}
+    package = types.ModuleType("roslaunch")
+    package.configure_logging = lambda uuid: None  # type: ignore[attr-defined]
+    modules["core"].RLException = RuntimeError  # type: ignore[attr-defined]
+    modules["parent"].ROSLaunchParent = _FakeParent  # type: ignore[attr-defined]
+    modules["pmon"].ProcessListener = object  # type: ignore[attr-defined]
+    modules["rlutil"].get_or_generate_uuid = lambda *a: "uuid"  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "roslaunch", package)
+    for name, module in modules.items():
+        setattr(package, name, module)
+        monkeypatch.setitem(sys.modules, f"roslaunch.{name}", module)
+    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    for var in ("ROS_PACKAGE_PATH", "VINESPRAY_PYTHON"):
+        monkeypatch.setenv(var, "")
+    _FakeParent.started, _FakeParent.code = [], 0
+    return _FakeParent
+
+
+def test_the_bundled_launch_files_name_their_controller_nodes() -> None:
+    assert cli.read_launch(cli.LAUNCH_DIR / "sim.launch").controllers == ("controller",)
+    paper = cli.read_launch(cli.LAUNCH_DIR / "paper_robot.launch")
+    assert paper.controllers == ("spray_controller",)
+    assert {"row", "sim", "lockstep"} <= {a.name for a in paper.args}
+
+
+def test_a_launch_reads_its_file_once_and_ends_with_the_controller(
+    fake_roslaunch: type[_FakeParent], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    parsed: list[str] = []
+    parse = ElementTree.parse
+
+    def counting_parse(source: Any, *args: Any) -> Any:
+        parsed.append(str(source))
+        return parse(source, *args)
+
+    monkeypatch.setattr(cli.ElementTree, "parse", counting_parse)
+    fake_roslaunch.code = 3
+    code = cli.launch(["paper_robot.launch", f"row:={SHORT_ROW}", "sim:=true"])
+    assert code == 3  # the controller's exit code, not the other node's 0
+    assert parsed == [str(cli.LAUNCH_DIR / "paper_robot.launch")]
+    assert fake_roslaunch.started == [
+        (str(cli.LAUNCH_DIR / "paper_robot.launch"), [f"row:={SHORT_ROW}", "sim:=true"])
+    ]
