@@ -4,6 +4,8 @@ stood in for by a fake that reports the controller's exit at once)."""
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 import types
 from pathlib import Path
@@ -87,4 +89,67 @@ def test_a_launch_reads_its_file_once_and_ends_with_the_controller(
     assert parsed == [str(cli.LAUNCH_DIR / "paper_robot.launch")]
     assert fake_roslaunch.started == [
         (str(cli.LAUNCH_DIR / "paper_robot.launch"), [f"row:={SHORT_ROW}", "sim:=true"])
+    ]
+
+
+@pytest.mark.parametrize(
+    ("given", "sim"),
+    [
+        (["lockstep:=true"], "sim:=false (the default)"),
+        (["lockstep:=true", "sim:=false"], "sim:=false in"),
+        (["lockstep:=1", "sim:=0"], "sim:=0 in"),
+        (["sim:=False", "lockstep:=TRUE"], "sim:=False in"),
+    ],
+)
+def test_lockstep_on_hardware_is_a_one_line_error(
+    fake_roslaunch: type[_FakeParent],
+    capsys: pytest.CaptureFixture[str],
+    given: list[str],
+    sim: str,
+) -> None:
+    """Each control step would wait ~lockstep_timeout for a simulator that is not there: the
+    launch refuses before anything starts (and before the row is even read)."""
+    code = cli.main(["launch", "paper_robot.launch", "row:=/no/such/row.yaml", *given])
+    lines = capsys.readouterr().err.splitlines()
+    assert code == 2 and len(lines) == 1, lines
+    lockstep = next(a for a in given if a.startswith("lockstep"))
+    assert lines[0].startswith(f"vinespray-ros: error: {lockstep} with {sim}"), lines
+    assert "paper_robot.launch" in lines[0] and "sim:=true" in lines[0]
+    assert fake_roslaunch.started == []
+
+
+@pytest.mark.parametrize(
+    ("launch_file", "given"),
+    [
+        ("paper_robot.launch", ["lockstep:=true", "sim:=true"]),
+        ("paper_robot.launch", ["lockstep:=false"]),
+        ("paper_robot.launch", ["sim:=true"]),
+        ("sim.launch", ["lockstep:=true"]),  # always the simulated robot: no sim argument
+    ],
+)
+def test_lockstep_with_the_simulated_robot_launches(
+    fake_roslaunch: type[_FakeParent], launch_file: str, given: list[str]
+) -> None:
+    assert cli.launch([launch_file, f"row:={SHORT_ROW}", *given]) == 0
+    assert [argv for _, argv in fake_roslaunch.started] == [[f"row:={SHORT_ROW}", *given]]
+
+
+def test_lockstep_on_hardware_exits_non_zero_from_the_command_line(tmp_path: Path) -> None:
+    """The real command; no roslaunch on its PATH, so that a launch that passes the check by
+    mistake fails at once instead of starting ROS."""
+    args = ["paper_robot.launch", f"row:={SHORT_ROW}", "lockstep:=true", "sim:=false"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "ROS_HOME": str(tmp_path)}
+    done = subprocess.run(
+        [sys.executable, "-m", "vinespray.ros.cli", "launch", *args],
+        env=env | {"PATH": str(Path(sys.executable).parent)},
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.splitlines() == [
+        "vinespray-ros: error: lockstep:=true with sim:=false in paper_robot.launch: on hardware"
+        " each control step would wait ~lockstep_timeout for a simulated robot that is not there"
+        " (give sim:=true, or lockstep:=false)"
     ]

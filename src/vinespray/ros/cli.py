@@ -133,7 +133,32 @@ def _parse_launch(args: Sequence[str]) -> tuple[LaunchFile, dict[str, str]]:
     for spec in known.values():
         if spec.default is None and spec.name not in values:
             raise VinesprayError(f"{path.name} needs {spec.name}:=... ({spec.doc})")
+    _check_lockstep(file, values)
     return file, values
+
+
+def _launch_bool(value: str | None) -> bool | None:
+    """``value`` as roslaunch reads a boolean (``if="$(arg sim)"``): true/1, false/0 in any
+    case; None for anything else (roslaunch or the node reports that)."""
+    word = (value or "").strip().lower()
+    return True if word in ("true", "1") else False if word in ("false", "0") else None
+
+
+def _check_lockstep(file: LaunchFile, values: dict[str, str]) -> None:
+    """``lockstep:=true`` needs the bundled simulated robot (``sim:=true`` in a file that can
+    run on hardware): with the real robot each control step would wait ``~lockstep_timeout``
+    for a simulator's state that never comes."""
+    defaults = {a.name: a.default for a in file.args}
+    if "lockstep" not in defaults or "sim" not in defaults:
+        return
+    lockstep, sim = (values.get(k, defaults[k]) for k in ("lockstep", "sim"))
+    if _launch_bool(lockstep) and _launch_bool(sim) is False:
+        given = "" if "sim" in values else " (the default)"
+        raise VinesprayError(
+            f"lockstep:={lockstep} with sim:={sim}{given} in {file.path.name}: on hardware each"
+            " control step would wait ~lockstep_timeout for a simulated robot that is not there"
+            " (give sim:=true, or lockstep:=false)"
+        )
 
 
 def check_launch_inputs(values: dict[str, str]) -> None:

@@ -12,7 +12,7 @@
   <arg name="exit_when_done" default="false" doc="the controller exits after the row (vinespray-ros launch then ends the launch)"/>
   <arg name="sim" default="false" doc="start the bundled simulated robot instead of hardware"/>
   <arg name="plant" default="physics" doc="with sim:=true: kinematic or physics"/>
-  <arg name="lockstep" default="false" doc="with sim:=true: the robot waits for each step, the controller for its state"/>
+  <arg name="lockstep" default="false" doc="needs sim:=true: the robot waits for each step, the controller for its state"/>
 
   <arg name="joint_states" default="/my_gen3/joint_states" doc="remap: arm encoders"/>
   <arg name="joint_command" default="/my_gen3/joint_group_velocity_controller/command" doc="remap: joint velocities"/>
