@@ -201,6 +201,6 @@ def write_map(
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     fig.tight_layout(rect=(0.0, 0.04, 1.0, 1.0))
-    with atomic_write(path, mode="wb") as fh:
-        fig.savefig(fh, format="png", dpi=120)
-    plt.close(fig)
+    from vinespray.report.figures import save_figure
+
+    save_figure(fig, path, dpi=120)

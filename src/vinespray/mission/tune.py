@@ -441,6 +441,6 @@ def _write_figure(result: TuneResult, path: Path) -> None:
     ax.set_title("vinespray tune: row time against waste")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    with atomic_write(path, mode="wb") as fh:
-        fig.savefig(fh, format="png", dpi=120)
-    plt.close(fig)
+    from vinespray.report.figures import save_figure
+
+    save_figure(fig, path, dpi=120)

@@ -33,7 +33,7 @@ def write_detection_figure(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from vinespray.io_util import atomic_write
+    from vinespray.report.figures import save_figure
 
     pts = points[points[:, 0] >= 0.0]
     if pts.shape[0] > MAX_DRAWN:
@@ -84,9 +84,7 @@ def write_detection_figure(
     twin.set_ylabel("depth [m]")
     ax2.set_xlabel("x along the row [m]")
     fig.tight_layout()
-    with atomic_write(path, mode="wb") as fh:
-        fig.savefig(fh, format="png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 __all__ = ["write_detection_figure"]

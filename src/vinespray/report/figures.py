@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -57,12 +58,16 @@ def pyplot() -> Any:
     return plt
 
 
-def save_figure(fig: Any, path: Path) -> Path:
-    """Write ``fig`` to ``path`` as PNG (atomically), cropped to its content, and close it."""
-    with atomic_write(path, mode="wb") as fh:
-        fig.savefig(fh, format="png", dpi=DPI, bbox_inches="tight", pad_inches=0.05)
-    pyplot().close(fig)
-    return path
+def save_figure(fig: Any, path: str | os.PathLike[str], *, dpi: float = DPI) -> Path:
+    """Write ``fig`` to ``path`` as PNG (atomically) at ``dpi`` [pixels per inch], cropped to
+    its content, and close it (also when the save fails). Every PNG the project draws is
+    written here."""
+    try:
+        with atomic_write(path, mode="wb") as fh:
+            fig.savefig(fh, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.05)
+    finally:
+        pyplot().close(fig)
+    return Path(path)
 
 
 def fit_height(fig: Any, axes: Sequence[Any], *, rows: int, rounds: int = 4) -> None:
