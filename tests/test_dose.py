@@ -187,3 +187,18 @@ def test_run_and_nozzle_derive_the_same_geometry(boundary_pass):
     assert resolved.height_offset == round(shares["height_offset"] * radius, 4)
     for name in ("boundary_offset", "corner_offset"):
         assert getattr(resolved, name) == round(EDGE_OFFSETS_PER_RADIUS[name] * radius, 4)
+
+
+def test_a_run_with_the_boundary_pass_covers_without_overdosing(kinematic_config, short_row):
+    # closed loop: with the pass's own offsets the strokes stay clear of the pass (at the
+    # no-pass offsets, a copy of the derivation once used, the short row overdosed 26 %)
+    from vinespray.report.run_report import evaluate
+    from vinespray.sim.loop import simulate
+
+    config = kinematic_config.replace(reference=ReferenceConfig(boundary_pass=True))
+    assert config.reference.height_offset == round(
+        EDGE_OFFSETS_PER_RADIUS["height_offset"] * footprint_radius(config.nozzle), 4
+    )
+    spray = evaluate(simulate(config, short_row))[0]["spray"]
+    assert spray["coverage"] >= 0.99
+    assert spray["overdose"] <= 0.10

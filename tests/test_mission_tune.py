@@ -58,6 +58,24 @@ def test_trials_keep_the_design_dose() -> None:
     assert dose(cfg) == pytest.approx(dose(base), rel=1e-5)
 
 
+@pytest.mark.parametrize("boundary_pass", [False, True])
+def test_trials_scale_the_offsets_the_reference_uses(boundary_pass: bool) -> None:
+    from vinespray.reference import ReferenceConfig
+    from vinespray.spray.nozzle import reference_for_nozzle
+
+    # pinned pass offsets stay without the pass; with it all four are scaled
+    given = ReferenceConfig(boundary_pass=boundary_pass, boundary_offset=0.05, corner_offset=0.07)
+    base = RunConfig(reference=given)
+    cfg = trial_config(base, {**start_params(base), "offset_scale": 0.8})
+    scaled = reference_for_nozzle(base.nozzle, offset_scale=0.8, boundary_pass=boundary_pass)
+    names = ["height_offset", "end_offset"]
+    pass_names = ["boundary_offset", "corner_offset"]
+    for name in names + (pass_names if boundary_pass else []):
+        assert getattr(cfg.reference, name) == getattr(scaled, name)
+    if not boundary_pass:
+        assert (cfg.reference.boundary_offset, cfg.reference.corner_offset) == (0.05, 0.07)
+
+
 def test_tune_runs_resumes_and_writes(short_row: Row, tmp_path: Path) -> None:
     out = tmp_path / "tune"
     row_file = Path(__file__).parent / "data" / "short_row.yaml"

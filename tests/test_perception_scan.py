@@ -202,11 +202,11 @@ def test_leaf_turns_are_the_quaternion_product_they_replaced():
         mujoco.mju_axisAngle2Quat(qz, np.array([0.0, 0.0, 1.0]), tilt[k])
         mujoco.mju_mulQuat(q, qz, qy)
         mujoco.mju_quat2Mat(mat, q)
-        np.testing.assert_allclose(turns[k].as_matrix(), mat.reshape(3, 3), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(turns[k], mat.reshape(3, 3), rtol=0, atol=1e-12)
     centres = rng.uniform(0, 2, (40, 3))
     verts, faces = _box_mesh(centres, turns, (0.025, 0.002))
     assert verts.shape == (320, 3) and faces.shape == (480, 3) and faces.max() == 319
-    local = np.einsum("nji,nkj->nki", turns.as_matrix(), verts.reshape(40, 8, 3) - centres[:, None])
+    local = np.einsum("nji,nkj->nki", turns, verts.reshape(40, 8, 3) - centres[:, None])
     np.testing.assert_allclose(np.abs(local), np.broadcast_to([0.025, 0.002, 0.025], local.shape),
                                atol=1e-12)  # fmt: skip
 
@@ -244,7 +244,7 @@ def _fake_layout(monkeypatch, *, gl_context, public):
 
 
 def test_offscreen_gl_swaps_the_context_class_the_renderer_creates(monkeypatch):
-    """mujoco 3.2's layout (``mujoco.renderer`` reading ``mujoco.gl_context.GLContext``) and the
+    """mujoco 3.3's layout (``mujoco.renderer`` reading ``mujoco.gl_context.GLContext``) and the
     installed one: a glfw context chosen at import is swapped for EGL where the Renderer
     takes it from."""
     import sys
@@ -281,3 +281,41 @@ def test_offscreen_gl_on_a_mujoco_laid_out_otherwise(monkeypatch):
         _offscreen_gl()
     text = str(info.value)
     assert "\n" not in text and "cannot switch it to egl: set MUJOCO_GL=egl before" in text
+
+
+def test_offscreen_gl_backend_that_fails_to_import_is_one_line(monkeypatch):
+    """libEGL missing (the backend's import fails): one line naming the packages to install."""
+    import importlib
+    import types
+
+    from vinespray.errors import VinesprayError
+    from vinespray.perception.scan import _offscreen_gl
+
+    glfw_context = type("GLContext", (), {"__module__": "mujoco.glfw"})
+    _fake_layout(monkeypatch, gl_context=types.SimpleNamespace(GLContext=glfw_context),
+                 public="mujoco.glfw")  # fmt: skip
+    real = importlib.import_module
+
+    def failing(name: str, *args: object) -> object:
+        if name == "mujoco.egl":
+            raise ImportError("Cannot load libEGL.so.1\n(details)")
+        return real(name, *args)
+
+    monkeypatch.setattr(importlib, "import_module", failing)
+    with pytest.raises(VinesprayError) as info:
+        _offscreen_gl()
+    text = str(info.value)
+    assert "\n" not in text and "libEGL" in text and "install libegl1" in text
+
+
+def test_a_segment_too_short_for_a_leaf_builds_a_scene():
+    """A valid row whose segment is shorter than a leaf (3 cm) has no leaves there: the scene
+    still builds and compiles (scipy 1.15.0-1.15.2 reject an empty rotation array)."""
+    from vinespray.perception.scene import _box_mesh, _leaf_turns, build_scene
+    from vinespray.row import Row, Segment
+
+    assert _leaf_turns(np.empty(0), np.empty(0)).shape == (0, 3, 3)
+    verts, faces = _box_mesh(np.empty((0, 3)), np.zeros((0, 3, 3)), (0.025, 0.002))
+    assert verts.shape == (0, 3) and faces.shape == (0, 3)
+    row = Row(segments=(Segment(x=[1.0, 1.03], lower=[0.5, 0.5], upper=[1.0, 1.0]),))
+    build_scene(row).compile()

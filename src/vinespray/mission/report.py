@@ -114,11 +114,11 @@ def write_map(
 ) -> None:
     """The block seen from above: rows, each pass coloured by its coverage with an arrow in its
     direction (grey: failed), the headland route and the refill trips."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     from matplotlib.colors import Normalize
+
+    from vinespray.report.figures import pyplot, save_figure
+
+    plt = pyplot()
 
     results = {p["order"]: p for p in doc["passes"]}
     r = block.vehicle.turn_radius
@@ -206,6 +206,4 @@ def write_map(
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     fig.tight_layout(rect=(0.0, 0.04, 1.0, 1.0))
-    from vinespray.report.figures import save_figure
-
     save_figure(fig, path, dpi=120)

@@ -36,7 +36,12 @@ from vinespray.io_util import atomic_write
 from vinespray.mission.executors import Executor, SerialExecutor
 from vinespray.mission.mission import PassTask, execute, pass_key
 from vinespray.row.model import Row
-from vinespray.spray.nozzle import BOUNDARY_SPEED_SHARE, reference_for_nozzle
+from vinespray.spray.nozzle import (
+    BOUNDARY_SPEED_SHARE,
+    EDGE_OFFSETS_PER_RADIUS,
+    STROKE_OFFSETS_PER_RADIUS,
+    reference_for_nozzle,
+)
 
 log = logging.getLogger(__name__)
 
@@ -106,10 +111,9 @@ def trial_config(base: RunConfig, params: dict[str, float]) -> RunConfig:
         derived = reference_for_nozzle(
             base.nozzle, offset_scale=osc, boundary_pass=base.reference.boundary_pass
         )
-        names = ["height_offset", "end_offset"]
-        if base.reference.boundary_pass:
-            names += ["boundary_offset", "corner_offset"]
-        for name in names:
+        # the offsets the reference uses (the pass's own only with the pass; pinned ones stay)
+        with_pass = base.reference.boundary_pass
+        for name in EDGE_OFFSETS_PER_RADIUS if with_pass else STROKE_OFFSETS_PER_RADIUS:
             changes[name] = getattr(derived, name)
     if base.reference.boundary_pass and params["boundary_speed_scale"] != 1.0:
         path = base.reference.path_speed
@@ -401,11 +405,9 @@ def _markdown(result: TuneResult) -> str:
 
 
 def _write_figure(result: TuneResult, path: Path) -> None:
-    import matplotlib
+    from vinespray.report.figures import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     ok = [t for t in result.trials if t.ok]
     groups = (

@@ -28,12 +28,9 @@ def write_detection_figure(
     """Write a PNG: (n, 3) row-frame ``points`` seen from the side, the row's own points (y
     inside the detected window) dark, the rest light; the detected lower and upper boundaries
     (and ``truth``'s, dashed); below, the per-slice density and depth. Atomic."""
-    import matplotlib
+    from vinespray.report.figures import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from vinespray.report.figures import save_figure
+    plt = pyplot()
 
     pts = points[points[:, 0] >= 0.0]
     if pts.shape[0] > MAX_DRAWN:

@@ -184,7 +184,7 @@ def _offscreen_gl() -> None:
     """Make MuJoCo's renderer use EGL (or ``$MUJOCO_GL``). mujoco reads the variable when it is
     first imported, which has usually happened already (the scene imports it): then the GL
     context class that ``mujoco.Renderer`` creates is swapped in the module it takes it from.
-    That module is found through the Renderer (``mujoco.gl_context`` in mujoco 3.2,
+    That module is found through the Renderer (``mujoco.gl_context`` in mujoco 3.3,
     ``mujoco.rendering.classic.gl_context`` in 4.x), not by a path that moved; a mujoco laid
     out otherwise, with another backend already chosen, is a one-line error."""
     wanted = os.environ.setdefault("MUJOCO_GL", "egl").lower()

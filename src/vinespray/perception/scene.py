@@ -70,10 +70,14 @@ class SceneConfig:
         )
 
 
-def _leaf_turns(theta: FloatArray, tilt: FloatArray) -> Rotation:
-    """n rotations: a turn ``theta`` about y (in the canopy plane), then ``tilt`` about z (out
-    of it) [rad], both about the fixed axes."""
-    return Rotation.from_euler("yz", np.column_stack((theta, tilt)))
+def _leaf_turns(theta: FloatArray, tilt: FloatArray) -> FloatArray:
+    """Rotation matrices (n, 3, 3): a turn ``theta`` (n,) about y (in the canopy plane), then
+    ``tilt`` (n,) about z (out of it) [rad], both about the fixed axes. No leaves, no call to
+    scipy (1.15.0-1.15.2 reject an empty array)."""
+    if len(theta) == 0:
+        return np.zeros((0, 3, 3))
+    matrices: FloatArray = Rotation.from_euler("yz", np.column_stack((theta, tilt))).as_matrix()
+    return matrices
 
 
 _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
@@ -86,12 +90,13 @@ _FACES = np.array(
 
 
 def _box_mesh(
-    centres: FloatArray, turns: Rotation, half: tuple[float, float]
+    centres: FloatArray, turns: FloatArray, half: tuple[float, float]
 ) -> tuple[FloatArray, NDArray[np.int64]]:
     """Vertices (8n, 3) and faces (12n, 3) of n thin boxes (leaves) of half sizes
-    (half[0], half[1], half[0]) at ``centres`` (n, 3), turned by the n ``turns``."""
+    (half[0], half[1], half[0]) at ``centres`` (n, 3), turned by the rotation matrices ``turns``
+    (n, 3, 3)."""
     corners = _CORNERS * np.array([half[0], half[1], half[0]])
-    verts = np.einsum("nij,kj->nki", turns.as_matrix(), corners) + centres[:, None, :]
+    verts = np.einsum("nij,kj->nki", turns, corners) + centres[:, None, :]
     faces = _FACES[None, :, :] + 8 * np.arange(len(centres))[:, None, None]
     return verts.reshape(-1, 3), faces.reshape(-1, 3)
 

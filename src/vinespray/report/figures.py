@@ -1,6 +1,7 @@
 """The run's figures as PNG files, the paper's set (Figs. 10, 11, 12, 17), solve times and the
-spray dose, and the dose-map drawing the comparison shares. Only this module (and the other
-report modules that draw through it) imports matplotlib; it uses the Agg backend.
+spray dose, and the dose-map drawing the comparison shares. Every figure of the package is set
+up (:func:`pyplot`, the Agg backend) and saved (:func:`save_figure`, atomically) through this
+module.
 
 Long rows are drawn in stacked panels of at most :data:`PANEL_WIDTH` metres (:func:`_panels`) so
 a 50 m row stays as readable as a 3 m one, and plots over time in panels of at most

@@ -336,11 +336,11 @@ STROKE_OFFSETS_PER_RADIUS = {"height_offset": 0.18, "end_offset": 0.3}
 #: turned it off: it drives the base backwards) as shares of the footprint radius ``R``: the
 #: boundary pass 0.3 R (1 sigma of the default profile) inside the upper and lower boundaries,
 #: the segment ends and the corners, the strokes turning 0.6 R inside the boundaries and starting
-#: 0.3 R inside the ends. Swept for the default nozzle (boundary offset 0.2-0.4 R, height offset
-#: 0.45-0.75 R, corner offset 0.3-0.45 R; demo_row and paper_row, kinematic plant): coverage
-#: 99.9 %, waste 9.2 % and 8.4 %, overdose 3.4 % and 2.4 % (the pass lays 1.5x along the edges),
-#: dose CV 0.27. (The shares tuned for the hollow-cone nozzle, 0.75 / 0.6 / 0.85 R, left 16 % of
-#: this nozzle's foliage uncovered.)
+#: 0.3 R inside the ends. Swept for the default nozzle only (boundary offset 0.2-0.4 R, height
+#: offset 0.45-0.75 R, corner offset 0.3-0.45 R; demo_row and paper_row, kinematic plant):
+#: coverage 99.9 %, waste 9.2 % and 8.3 %, overdose 3.4 % and 2.4 % (the pass lays 1.5x along
+#: the edges), dose CV 0.27 and 0.26. (The shares tuned for the hollow-cone nozzle, 0.75 / 0.6 /
+#: 0.85 R, left 16 % of this nozzle's foliage uncovered.)
 EDGE_OFFSETS_PER_RADIUS = {
     "boundary_offset": 0.3,
     "corner_offset": 0.3,
