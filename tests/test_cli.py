@@ -153,6 +153,20 @@ def test_out_never_replaces_a_users_directory(tmp_path: Path) -> None:
     assert (mine / "chapter1.txt").read_text(encoding="utf-8") == "precious"
 
 
+def test_out_never_replaces_another_commands_output(tmp_path: Path) -> None:
+    from vinespray.io_util import atomic_directory
+
+    scan = tmp_path / "scan"
+    with atomic_directory(scan, kind="scan") as tmp:
+        (tmp / "scan.json").write_text("{}", encoding="utf-8")
+        (tmp / "cloud.ply").write_text("points", encoding="utf-8")
+    line = _one_line_error(
+        _run_cli("run", str(SHORT_ROW), "--out", str(scan), "--plant", "kinematic")
+    )
+    assert "holds the output of 'vinespray scan'" in line
+    assert (scan / "cloud.ply").read_text(encoding="utf-8") == "points"
+
+
 def test_preset_of_the_wrong_type_is_a_config_error() -> None:
     from vinespray.errors import ConfigError
 

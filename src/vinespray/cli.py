@@ -181,7 +181,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     row, config = _load(args)
     truth = load_row(args.truth) if args.truth else None
-    check_replaceable(args.out)  # before minutes of simulation, not after
+    check_replaceable(args.out, kind="run")  # before minutes of simulation, not after
     config = _canopy_from_row(row, config)
     _warn_row(row, config)
     name = row.display_name
@@ -226,7 +226,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from vinespray.report.run_report import write_run_report
     from vinespray.runlog import read_log
 
-    check_replaceable(args.out)
+    check_replaceable(args.out, kind="run")
     run = read_log(args.log_dir)
     name = run.row.display_name
     progress = Progress("writing the report", enabled=not args.quiet)
@@ -246,7 +246,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from vinespray.report.comparison import write_comparison
 
     row, config = _load(args)
-    check_replaceable(args.out)
+    check_replaceable(args.out, kind="compare")
     _warn_row(row, config)
     quiet = args.quiet or not sys.stderr.isatty()
 

@@ -21,16 +21,40 @@ def _umask() -> int:
     return mask
 
 
-#: the list of files vinespray wrote into an output folder (the only ones it ever replaces or
-#: removes there)
+#: the kind of output and the list of files vinespray wrote into an output folder (the only
+#: ones it ever replaces or removes there)
 MANIFEST = ".vinespray-files.json"
-#: an output folder of an older vinespray (no manifest) holds one of these
-OUTPUT_MARKERS = ("metrics.json", "comparison.json", "figure5.png", "mission.json")
+#: the file that marks each kind of output folder (the command that writes it): how a folder
+#: without a manifest's kind (an older vinespray's, or one not written whole) is recognised
+OUTPUT_MARKERS = {
+    "metrics.json": "run",
+    "comparison.json": "compare",
+    "scan.json": "scan",
+    "figure5.png": "figure5",
+    "mission.json": "mission",
+}
 
 
-def check_replaceable(path: str | os.PathLike[str]) -> None:
-    """Raise ``VinesprayError`` unless ``path`` is absent, empty, or a vinespray output folder
-    (checked before a long run, so that ``--out`` fails at once)."""
+def output_kind(path: str | os.PathLike[str]) -> str | None:
+    """The kind of vinespray output folder ``path`` is (``"run"``, ``"compare"``, ``"scan"``,
+    ...: the command that wrote it), from its manifest or its marker file; None if it is none."""
+    target = Path(path)
+    try:
+        kind = json.loads((target / MANIFEST).read_text(encoding="utf-8")).get("kind")
+        if isinstance(kind, str) and kind:
+            return kind
+    except (OSError, ValueError, AttributeError):
+        pass
+    for marker, kind in OUTPUT_MARKERS.items():
+        if (target / marker).exists():
+            return kind
+    return None
+
+
+def check_replaceable(path: str | os.PathLike[str], *, kind: str) -> None:
+    """Raise ``VinesprayError`` unless ``path`` is absent, empty, or an output folder of the same
+    ``kind`` (checked before a long run, so that ``--out`` fails at once): another command's
+    output is never replaced."""
     from vinespray.errors import VinesprayError
 
     target = Path(path)
@@ -38,12 +62,18 @@ def check_replaceable(path: str | os.PathLike[str]) -> None:
         return
     if not target.is_dir():
         raise VinesprayError(f"{target}: exists and is not a directory; choose another --out")
-    entries = list(target.iterdir())
-    markers = (MANIFEST, *OUTPUT_MARKERS)
-    if entries and not any((target / m).exists() for m in markers):
+    if not any(target.iterdir()):
+        return
+    found = output_kind(target)
+    if found is None:
         raise VinesprayError(
             f"{target}: exists, is not empty and is not a vinespray output folder; "
             "choose another --out (or empty it)"
+        )
+    if found != kind:
+        raise VinesprayError(
+            f"{target}: holds the output of 'vinespray {found}', which 'vinespray {kind}' would "
+            "replace; choose another --out"
         )
 
 
@@ -80,27 +110,31 @@ def atomic_write(path: str | os.PathLike[str], *, mode: str = "w") -> Iterator[I
 
 
 @contextlib.contextmanager
-def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
+def atomic_directory(path: str | os.PathLike[str], *, kind: str) -> Iterator[Path]:
     """Yield a fresh temporary folder beside ``path``; on success its files go into ``path``.
 
-    Nothing is half-written: each file is moved into place whole, and only once everything is
-    written. Files of ``path`` that vinespray did not write (the manifest :data:`MANIFEST` lists
-    those it did) are kept, and logged; files of a previous run that this one did not write
-    again are removed. On an exception the temporary folder is removed and ``path`` is
-    untouched.
+    ``path`` must be absent, empty or an output folder of the same ``kind``
+    (:func:`check_replaceable`, checked again at the end). Nothing is half-written: each file is
+    moved into place whole, and only once everything is written. Files of ``path`` that
+    vinespray did not write (the manifest :data:`MANIFEST` lists those it did) are kept, and
+    logged; files of a previous output of this kind that this one did not write again are
+    removed. On an exception the temporary folder is removed and ``path`` is untouched.
     """
     target = Path(path)
+    check_replaceable(target, kind=kind)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
     os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp
         new = sorted(p.name for p in tmp.iterdir())
+        manifest = {"kind": kind, "files": new}
         if not target.exists():
             with open(tmp / MANIFEST, "w", encoding="utf-8") as fh:
-                json.dump({"files": new}, fh, indent=1)
+                json.dump(manifest, fh, indent=1)
             os.replace(tmp, target)
             return
+        check_replaceable(target, kind=kind)  # (it may have changed during the run)
         old = _written_before(target)
         for name in new:  # (a folder, e.g. passes/, replaces the previous one whole)
             dest = target / name
@@ -115,7 +149,7 @@ def atomic_directory(path: str | os.PathLike[str]) -> Iterator[Path]:
                 with contextlib.suppress(FileNotFoundError):
                     stale.unlink()
         with atomic_write(target / MANIFEST) as fh:
-            json.dump({"files": new}, fh, indent=1)
+            json.dump(manifest, fh, indent=1)
         kept = sorted(p.name for p in target.iterdir() if p.name not in {*new, MANIFEST})
         if kept:
             log.warning(

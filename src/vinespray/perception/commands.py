@@ -65,8 +65,7 @@ def cmd_scan(args: argparse.Namespace) -> int:
 
     row = load_row(args.row)
     out = Path(args.out)
-    if out.exists() and not (out / "scan.json").exists():
-        check_replaceable(out)  # only an empty folder or a vinespray output may be replaced
+    check_replaceable(out, kind="scan")  # before the rendering, not after
     scene = SceneConfig(canopy_y=row.canopy_y or SceneConfig().canopy_y)
     if args.no_next_row:
         scene = dataclasses.replace(scene, next_row=0.0)

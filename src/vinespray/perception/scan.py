@@ -327,7 +327,7 @@ def write_scan(
     truth = truth_row(row, cfg)
     kept: list[Frame] = []  # only for the bags
     parts: list[FloatArray] = []
-    with atomic_directory(out) as tmp:
+    with atomic_directory(out, kind="scan") as tmp:
         (tmp / "depth").mkdir()
         (tmp / "color").mkdir()
         entries = []

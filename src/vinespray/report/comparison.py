@@ -157,7 +157,7 @@ def write_comparison(comp: Comparison, out_dir: str | Path, *, sweep_points: Any
     """Write ``comparison.md``, ``comparison.json`` and ``dose_maps.png`` (and, with
     ``sweep_points`` from :func:`sweep`, ``sweep.md``, ``sweep.json``, ``tradeoff.png``) into
     ``out_dir``, replacing it only once complete."""
-    with atomic_directory(out_dir) as tmp:
+    with atomic_directory(out_dir, kind="compare") as tmp:
         plot_dose_maps(comp, tmp / "dose_maps.png")
         text = comparison_markdown(comp)
         data = comp.as_dict()

@@ -227,7 +227,7 @@ def write_run_report(
             "tracking_mm": paper["tracking_mm"],
             "duration_s": paper["duration_s"],
         }
-    with atomic_directory(out_dir) as tmp:
+    with atomic_directory(out_dir, kind="run") as tmp:
         say(0.1)
         write_log(run, tmp)
         say(0.3)

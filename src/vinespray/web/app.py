@@ -211,7 +211,7 @@ def create_app(
         out = None
         if body.get("out") is not None:
             out = resolve_inside(session.root, body["out"])
-            check_replaceable(out)
+            check_replaceable(out, kind="run")
         row = session.valid_row()
         job = runner.start(row, session.config, out_dir=out, runs_dir=runs_dir)
         return {"id": job.id}
