@@ -172,3 +172,14 @@ def test_preset_of_the_wrong_type_is_a_config_error() -> None:
 
     with pytest.raises(ConfigError, match="preset"):
         config_from_mapping({"preset": [1]})
+
+
+def test_preset_and_config_together_is_one_line(tmp_path: Path) -> None:
+    cfg = tmp_path / "my.yaml"
+    cfg.write_text("preset: default\n", encoding="utf-8")
+    line = _one_line_error(
+        _run_cli("run", str(SHORT_ROW), "--config", str(cfg), "--preset", "paper", "--out",
+                 str(tmp_path / "out"))
+    )  # fmt: skip
+    assert "--preset paper with --config" in line and "write 'preset: paper' in it" in line
+    assert not (tmp_path / "out").exists()

@@ -176,6 +176,32 @@ def test_killed_worker_is_replaced(reference: dict[str, Any], tmp_path: Path) ->
     assert strip_run(doc) == strip_run(json.loads(json.dumps(reference)))
 
 
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the worker processes in /proc")
+def test_terminated_mission_stops_its_workers(tmp_path: Path) -> None:
+    # kill PID (SIGTERM) ends a mission as Ctrl-C does; the workers left behind once kept
+    # simulating passes
+    out = tmp_path / "m"
+    proc = _start(out, "--workers", "2")
+    helpers: list[int] = []
+    deadline = time.monotonic() + 60.0
+    while not helpers and time.monotonic() < deadline:
+        helpers = [c for c in _children(proc.pid) if b"forkserver" in _cmdline(c)]
+        time.sleep(0.05)
+    assert helpers, "no forkserver appeared"
+    _wait_for_passes(proc, out, 1)
+    helpers += [w for h in helpers for w in _children(h)]
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert err.strip().endswith(b"vinespray: terminated")
+    assert not (out / MISSION_JSON).exists()
+    deadline = time.monotonic() + 10.0
+    while any(_cmdline(pid) for pid in helpers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [pid for pid in helpers if _cmdline(pid)], "worker processes outlived the mission"
+
+
 def test_failing_pass_is_reported_and_the_others_finish(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -228,12 +228,13 @@ def test_shared_number_and_key_checks_raise_the_given_error():
         check_keys({"c": 1}, ("a",), "")
 
 
-@pytest.mark.parametrize("kind", ["missing", "directory", "not_utf8", "suffix"])
+@pytest.mark.parametrize("kind", ["missing", "directory", "plain_directory", "not_utf8", "suffix"])
 def test_file_problems_are_row_errors_with_the_path(tmp_path, kind):
     if kind == "missing":
         path, what = tmp_path / "nope.yaml", "no such row file"
-    elif kind == "directory":
-        path, what = tmp_path / "dir.yaml", "is a folder"
+    elif kind in ("directory", "plain_directory"):  # (a folder without a suffix, too)
+        path = tmp_path / ("dir.yaml" if kind == "directory" else "rows")
+        what = "is a folder"
         path.mkdir()
     elif kind == "not_utf8":
         path, what = write(tmp_path, "bad.yaml", b"name: \xff\xfe\n"), "not UTF-8"

@@ -11,7 +11,9 @@ import argparse
 import importlib
 import logging
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -85,12 +87,22 @@ class Progress:
             sys.stderr.flush()
 
 
+def _preset(args: argparse.Namespace) -> str:
+    """``--preset`` (default "default"); with ``--config`` the file's own, so both is an error."""
+    if args.preset is not None and getattr(args, "config", None):
+        raise ConfigError(
+            f"--preset {args.preset} with --config {args.config}: a configuration file starts "
+            f"from its own preset; write 'preset: {args.preset}' in it, or drop one of the two"
+        )
+    return args.preset or "default"
+
+
 def _load(args: argparse.Namespace) -> tuple[Row, RunConfig]:
     from vinespray.config import run_config
     from vinespray.row.io import load_row
 
     row = load_row(args.row)
-    config = run_config(args.config, preset=args.preset)
+    config = run_config(args.config, preset=_preset(args))
     if getattr(args, "plant", None):
         import dataclasses
 
@@ -287,11 +299,11 @@ def cmd_config(args: argparse.Namespace) -> int:
         print(f"{args.check}: ok")
         return 0
     if args.resolved:
-        sys.stdout.write(config_to_yaml(run_config(args.config, preset=args.preset)))
+        sys.stdout.write(config_to_yaml(run_config(args.config, preset=_preset(args))))
         return 0
     if args.config:
         raise ConfigError("config: --config goes with --resolved (or use --check FILE)")
-    sys.stdout.write(config_to_yaml(preset_config(args.preset), derived_as_auto=True))
+    sys.stdout.write(config_to_yaml(preset_config(_preset(args)), derived_as_auto=True))
     return 0
 
 
@@ -304,7 +316,7 @@ def cmd_figure5(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="vinespray", description=__doc__.splitlines()[0].replace("``", ""))
+    parser = _Parser(prog="vinespray", description=__doc__.split("\n\n")[0].replace("\n", " "))
     parser.add_argument("--version", action="version", version=f"vinespray {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log more")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -312,9 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     def with_preset(p: argparse.ArgumentParser) -> None:
         p.add_argument(
             "--preset",
-            default="default",
             help="settings to start from when no --config is given: a preset of "
-            "vinespray.config.PRESETS (default, paper; an unknown name lists them)",
+            "vinespray.config.PRESETS (default, paper; an unknown name lists them); a --config "
+            "file names its own ('preset:' in it)",
         )
 
     def with_row(p: argparse.ArgumentParser) -> None:
@@ -414,6 +426,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     func: Callable[[argparse.Namespace], int] = args.func
     debug = os.environ.get("VINESPRAY_DEBUG") == "1"
+    # a kill (SIGTERM) ends a command as Ctrl-C does: workers stopped, nothing half-written
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
     try:
         return func(args)
     except VinesprayError as exc:
@@ -421,9 +436,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         sys.stderr.write(f"vinespray: error: {squash(exc)}\n")
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        sys.stderr.write("vinespray: interrupted\n")
-        return 130
+    except KeyboardInterrupt as exc:
+        killed = isinstance(exc, Terminated)
+        sys.stderr.write(f"vinespray: {'terminated' if killed else 'interrupted'}\n")
+        return 128 + (signal.SIGTERM if killed else signal.SIGINT)
     except Exception as exc:  # a bug: still one line for the user
         if debug:
             raise
@@ -431,6 +447,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"vinespray: internal error: {one_line(exc)} (set VINESPRAY_DEBUG=1 for a traceback)\n"
         )
         return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+class Terminated(KeyboardInterrupt):
+    """The process was sent SIGTERM (handled as an interrupt)."""
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise Terminated
 
 
 if __name__ == "__main__":

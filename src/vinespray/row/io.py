@@ -449,6 +449,8 @@ def parse_row_yaml(text: str, *, source: str) -> Row:
 
 def load_row(path: str | os.PathLike[str]) -> Row:
     """Load a row file, YAML (``.yaml``/``.yml``) or CSV (``.csv``) by its suffix."""
+    if Path(path).is_dir():
+        raise RowError(f"{path}: is a folder, not a row file")
     kind = _kind(path)
     if kind == "csv":
         return read_row_csv(path)
