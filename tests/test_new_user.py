@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
@@ -290,3 +291,21 @@ def test_the_paper_preset_is_not_simulated_twice(tmp_path: Path) -> None:
     metrics = json.loads((out / "metrics.json").read_text(encoding="utf-8"))
     assert "paper_setup" not in metrics
     assert "paper set-up beside this run" not in (out / "report.md").read_text(encoding="utf-8")
+
+
+def test_low_coverage_names_the_cause_it_can_see() -> None:
+    config = RunConfig()
+
+    def metrics(*, finished: bool, ref_rms: float) -> dict[str, Any]:
+        rms = {"total": ref_rms}
+        return {"finished": finished, "tracking_mm": {"vs_reference": {"rms": rms}},
+                "spray": {"coverage": 0.05}}  # fmt: skip
+
+    stopped = run_problems(metrics(finished=False, ref_rms=5.0), config)
+    assert stopped[-1].endswith("the row was not sprayed to its end (above)")
+    assert "spray_width" not in stopped[-1]
+    wide = run_problems(metrics(finished=True, ref_rms=5.0), config)
+    assert wide == ["coverage 5.0 % is under 90 %: likely reference.spray_width too wide for "
+                    "the nozzle or offsets too large"]  # fmt: skip
+    off = run_problems(metrics(finished=True, ref_rms=50.0), config)[-1]
+    assert off.endswith("offsets too large or the tracking problem above")

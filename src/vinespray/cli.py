@@ -159,11 +159,14 @@ def run_problems(metrics: dict[str, Any], config: RunConfig) -> list[str]:
         )
     spray = metrics.get("spray")
     if spray is not None and spray["coverage"] < COVERAGE_MIN:
-        problems.append(
-            f"coverage {100 * spray['coverage']:.1f} % is under {100 * COVERAGE_MIN:.0f} %: "
-            "likely reference.spray_width too wide for the nozzle, offsets too large, or the "
-            "tracking problem above"
-        )
+        head = f"coverage {100 * spray['coverage']:.1f} % is under {100 * COVERAGE_MIN:.0f} %"
+        if not metrics["finished"]:
+            problems.append(f"{head}: the row was not sprayed to its end (above)")
+        else:
+            causes = ["reference.spray_width too wide for the nozzle", "offsets too large"]
+            if ref_rms > REFERENCE_RMS_MAX_MM:
+                causes.append("the tracking problem above")
+            problems.append(f"{head}: likely {', '.join(causes[:-1])} or {causes[-1]}")
     return problems
 
 
