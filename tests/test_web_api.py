@@ -24,8 +24,11 @@ from vinespray.cli import main
 from vinespray.config import RunConfig
 from vinespray.errors import VinesprayError
 from vinespray.reference import lawnmower
+from vinespray.report.run_report import evaluate
 from vinespray.row.io import load_row, row_to_mapping
 from vinespray.row.model import Row, make_segment
+from vinespray.sim.loop import simulate
+from vinespray.sim_settings import SimConfig
 from vinespray.web.app import create_app
 from vinespray.web.background import Background, photo, scan
 from vinespray.web.jobs import Jobs
@@ -498,11 +501,14 @@ def test_reference_is_the_lawnmower_of_the_row(client: TestClient) -> None:
     ref = lawnmower(load_row(DATA / "short_row.yaml"), config=config.reference)
     np.testing.assert_array_equal(np.array(body["vertices"]), ref.vertices)
     assert body["pump"] == ref.pump_on_edge.tolist()
-    pump_s = float(np.sum(np.diff(ref.times)[ref.pump_on_edge]))
-    assert body["liquid_l"] == pytest.approx(pump_s * config.nozzle.flow_l_per_min / 60.0)
-    assert body["row_time_s"] == pytest.approx(
-        ref.duration + config.sim.lead_in / config.reference.speed + config.controller.tail
+    # the prediction against a run: the kinematic plant follows the reference closely
+    run = simulate(
+        config.replace(sim=SimConfig(plant="kinematic")), load_row(DATA / "short_row.yaml")
     )
+    metrics, _ = evaluate(run)
+    spray = metrics["spray"]
+    assert body["row_time_s"] == pytest.approx(metrics["duration_s"], rel=0.02)
+    assert body["liquid_l"] == pytest.approx(spray["liquid_l"], rel=0.05)
     # it follows the edits
     data = client.get("/api/row").json()
     del data["segments"][1]

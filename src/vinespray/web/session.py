@@ -17,12 +17,15 @@ from typing import Any
 
 import numpy as np
 
+from vinespray.assembly import start_state
 from vinespray.config import RunConfig
 from vinespray.errors import FeasibilityError, RowError, VinesprayError
 from vinespray.feasibility import check_row
-from vinespray.reference import lawnmower
+from vinespray.reference import LawnmowerReference, lawnmower
+from vinespray.robot import Gen3Sprayer
 from vinespray.row.io import load_row, parse_row, row_to_mapping, save_row
 from vinespray.row.model import Row
+from vinespray.spray.flow import modulated_flow
 from vinespray.web.paths import relative_name, resolve_inside
 
 log = logging.getLogger(__name__)
@@ -63,6 +66,33 @@ def locate(message: str, row: Row | None = None) -> dict[str, Any] | None:
     return at
 
 
+PREDICTION_DT = 0.01
+"""[s] the reference is sampled this finely to predict the liquid."""
+
+
+def _reference_liquid_l(ref: LawnmowerReference, config: RunConfig) -> float:
+    """[L] the liquid a run that followed ``ref`` exactly would spray: the valve's flow (rated
+    flow, or following the speed within the valve's range and lag) while the pump is on."""
+    t = np.arange(0.0, ref.duration + PREDICTION_DT, PREDICTION_DT)
+    xz = ref.position(t)
+    p = np.column_stack([xz[:, 0], np.zeros(t.size), xz[:, 1]])
+    nozzle, dep = config.nozzle, config.deposition
+    if dep.modulate_flow:
+        flow = modulated_flow(
+            t,
+            p,
+            nozzle=nozzle,
+            reference_speed=config.reference.speed,
+            min_scale=dep.min_flow_scale,
+            max_scale=dep.max_flow_scale,
+            time_constant=dep.valve_time_constant_s,
+            along=dep.flow_follows,
+        )
+    else:
+        flow = np.full(t.size, nozzle.flow_l_per_min)
+    return float(np.sum(flow * np.asarray(ref.pump(t), dtype=float)) * PREDICTION_DT / 60.0)
+
+
 @dataclass(frozen=True)
 class Checked:
     """A valid row and the warnings ``check_row`` gives for it."""
@@ -86,6 +116,7 @@ class EditorSession:
     ) -> None:
         self.root = root.resolve()
         self.config = config if config is not None else RunConfig()
+        self._arm: Gen3Sprayer | None = None  # the robot model, loaded once for the predictions
         self.path = path  # resolved, inside root, or None
         self.row: Row | None = None
         self.warnings: list[str] = []
@@ -214,10 +245,12 @@ class EditorSession:
         """The lawnmower reference of the last valid row: ``vertices`` ``[[x, z], ...]`` [m],
         ``pump`` per edge, and the predicted ``row_time_s`` and ``liquid_l``.
 
-        Predicted from the reference alone: its duration at the reference speed, plus the
-        lead-in (``sim.lead_in`` at that speed) and the controller's tail; liquid is the
-        nozzle's flow over the time the pump is on. A kinematic run of ``tests/data/
-        short_row.yaml`` takes 55.6 s and 0.490 L against 54.2 s and 0.477 L predicted.
+        Predicted from the reference alone, as a run would follow it perfectly: the duration
+        of the run's reference (from the robot's start, ``sim.lead_in`` before the row) plus
+        the controller's tail; liquid is the valve's flow along it while the pump is on (the
+        flow follows the speed, :func:`vinespray.spray.flow.modulated_flow`). A kinematic run
+        of ``tests/data/short_row.yaml`` takes 37.3 s and 0.0308 L against 37.2 s and 0.0304 L
+        predicted (``tests/test_web_api.py``).
         """
         if self.row is None:
             return {"vertices": [], "pump": [], "row_time_s": None, "liquid_l": None}
@@ -225,13 +258,16 @@ class EditorSession:
         ref = lawnmower(self.row, config=cfg.reference)
         edge_s = np.diff(ref.times)
         pump_s = float(np.sum(edge_s[ref.pump_on_edge]))
-        row_time = ref.duration + cfg.sim.lead_in / cfg.reference.speed + cfg.controller.tail
+        if self._arm is None:
+            self._arm = Gen3Sprayer(cfg.robot)
+        start = start_state(cfg, self.row, self._arm)
+        run_ref = lawnmower(self.row, config=cfg.reference, start=start.p_world_spray_xz)
         return {
             "vertices": ref.vertices.tolist(),
             "pump": ref.pump_on_edge.tolist(),
             "length_m": ref.length,
             "duration_s": ref.duration,
             "pump_on_s": pump_s,
-            "row_time_s": row_time,
-            "liquid_l": pump_s * cfg.nozzle.flow_l_per_min / 60.0,
+            "row_time_s": run_ref.duration + cfg.controller.tail,
+            "liquid_l": _reference_liquid_l(run_ref, cfg),
         }
