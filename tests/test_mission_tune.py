@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -99,4 +100,23 @@ def test_tune_runs_resumes_and_writes(short_row: Row, tmp_path: Path) -> None:
     assert float(table[0]["row_time_s"]) == pytest.approx(again.trials[0].row_time_s)
     if again.best is not None:
         cfg = load_config(out / "best.yaml")
-        assert cfg == again.best.config
+        assert cfg.replace(sim=again.best.config.sim) == again.best.config
+
+
+def test_best_yaml_keeps_the_users_plant_and_auto_settings(tmp_path: Path) -> None:
+    from vinespray.mission.tune import TrialResult, TuneResult
+
+    given = RunConfig()  # physics plant, everything derived
+    base = given.replace(sim=dataclasses.replace(given.sim, plant="kinematic"))
+    params = {**start_params(base), "width_scale": 1.1}
+    rows = [{"time_s": 30.0, "coverage": 0.995, "waste": 0.08}]
+    trial = TrialResult(1, params, rows, trial_config(base, params))
+    result = TuneResult([trial], ["short"], base, given=given)
+    write_tune(result, tmp_path)
+    text = (tmp_path / "best.yaml").read_text(encoding="utf-8")
+    assert "on the kinematic plant" in text.splitlines()[0]
+    cfg = load_config(tmp_path / "best.yaml")
+    assert cfg.sim.plant == "physics"
+    assert cfg.reference.spray_width == pytest.approx(1.1 * given.reference.spray_width)
+    assert cfg.reference_settings.height_offset is None  # not tuned here: still derived
+    assert cfg.replace(sim=base.sim) == trial.config

@@ -163,7 +163,17 @@ class TuneResult:
 
     trials: list[TrialResult]
     row_names: list[str]
-    base: RunConfig = field(repr=False)
+    base: RunConfig = field(repr=False)  # the trials' starting point (on the tuning plant)
+    given: RunConfig | None = field(default=None, repr=False)  # as the user gave it
+
+    def best_config(self) -> RunConfig | None:
+        """The best trial's settings on the user's configuration: its plant and every setting
+        the trial did not change as given (auto ones stay auto)."""
+        best = self.best
+        if best is None:
+            return None
+        given = self.given or self.base
+        return trial_config(self.base, best.params).replace(sim=given.sim)
 
     @property
     def start(self) -> TrialResult | None:
@@ -281,10 +291,12 @@ def run_tune(
                 study.tell(t, state=states.FAIL)
     if progress is not None:
         progress(1.0)
-    return collect(study, rows, base)
+    return collect(study, rows, base, given=config or RunConfig())
 
 
-def collect(study: Any, rows: list[Row], base: RunConfig) -> TuneResult:
+def collect(
+    study: Any, rows: list[Row], base: RunConfig, *, given: RunConfig | None = None
+) -> TuneResult:
     """The study's finished trials as :class:`TrialResult` (their configurations re-derived)."""
     import yaml
 
@@ -297,7 +309,10 @@ def collect(study: Any, rows: list[Row], base: RunConfig) -> TuneResult:
         cfg = config_from_mapping(yaml.safe_load(t.user_attrs["config"]))
         out.append(TrialResult(t.number, dict(t.params), list(t.user_attrs["rows"]), cfg))
     return TuneResult(
-        trials=out, row_names=[r.name or f"row {i}" for i, r in enumerate(rows)], base=base
+        trials=out,
+        row_names=[r.name or f"row {i}" for i, r in enumerate(rows)],
+        base=base,
+        given=given,
     )
 
 
@@ -332,15 +347,16 @@ def write_tune(result: TuneResult, out: str | Path) -> list[Path]:
     ``tune.json`` and ``tune.md`` into ``out``."""
     out = Path(out)
     written = []
-    best = result.best
-    if best is not None:
+    best, best_config = result.best, result.best_config()
+    if best is not None and best_config is not None:
         with atomic_write(out / "best.yaml") as fh:
             fh.write(
                 f"# vinespray tune: trial {best.number}, {best.row_time_s:.1f} s over "
                 f"{len(result.row_names)} row(s), coverage >= {100 * best.coverage_min:.1f} %, "
-                f"waste <= {100 * best.waste_max:.1f} %\n"
+                f"waste <= {100 * best.waste_max:.1f} % on the {result.base.sim.plant} plant; "
+                "the plant and the settings it did not tune are yours (auto ones stay auto)\n"
             )
-            fh.write(config_to_yaml(best.config))
+            fh.write(config_to_yaml(best_config, derived_as_auto=True))
         written.append(out / "best.yaml")
     with atomic_write(out / "trials.csv") as fh:
         fh.write(trial_table(result))
