@@ -35,7 +35,7 @@ from vinespray.robot.config import RobotConfig
 from vinespray.schema import from_mapping, to_mapping
 from vinespray.sim_settings import SimConfig
 from vinespray.spray.deposition import DepositionConfig
-from vinespray.spray.dose import DoseConfig, resolve_reference
+from vinespray.spray.dose import DoseConfig, dose_warnings, resolve_reference
 from vinespray.spray.nozzle import NozzleConfig, footprint_radius, reference_for_nozzle
 
 #: The run's default MPC: the paper's bounds, horizon and step, but weighted for coverage rather
@@ -113,6 +113,7 @@ class RunConfig:
             mpc=self.mpc,
             base_accel_max=self.sim.base_accel_max,
             robot=self.robot,
+            warn=False,  # (below, once the settings are known to be valid)
         )
         object.__setattr__(resolved, "_settings", settings)
         object.__setattr__(self, "reference", resolved)
@@ -153,6 +154,8 @@ class RunConfig:
                 f"stroke and a turn at {ref.path_speed:g} m/s (needs >= "
                 f"{math.ceil(need / self.mpc.dt - 1e-9)} steps of {self.mpc.dt:g} s)"
             )
+        for message in dose_warnings(settings, ref, nozzle=self.nozzle, dose=self.dose):
+            log.warning("%s", message)
 
     @property
     def reference_settings(self) -> ReferenceConfig:
