@@ -65,6 +65,20 @@ def fake_roslaunch(monkeypatch: pytest.MonkeyPatch) -> type[_FakeParent]:
     return _FakeParent
 
 
+def _launch_command(tmp_path: Path, args: list[str]) -> subprocess.CompletedProcess[str]:
+    """``vinespray-ros launch ARGS`` as a process, with no roslaunch on its PATH, so that a
+    launch that passes the argument check by mistake fails at once instead of starting ROS."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "ROS_HOME": str(tmp_path)}
+    return subprocess.run(
+        [sys.executable, "-m", "vinespray.ros.cli", "launch", *args],
+        env=env | {"PATH": str(Path(sys.executable).parent)},
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+
+
 def test_the_bundled_launch_files_name_their_controller_nodes() -> None:
     assert cli.read_launch(cli.LAUNCH_DIR / "sim.launch").controllers == ("controller",)
     paper = cli.read_launch(cli.LAUNCH_DIR / "paper_robot.launch")
@@ -92,6 +106,16 @@ def test_a_launch_reads_its_file_once_and_ends_with_the_controller(
     ]
 
 
+def _refused(capsys: pytest.CaptureFixture[str], fake: type[_FakeParent], args: list[str]) -> str:
+    """The one line ``vinespray-ros launch FILE row:=(none) ARGS...`` fails with (exit 2),
+    before anything starts and before the row is read."""
+    code = cli.main(["launch", args[0], "row:=/no/such/row.yaml", *args[1:]])
+    lines = capsys.readouterr().err.splitlines()
+    assert code == 2 and len(lines) == 1, lines
+    assert fake.started == []
+    return lines[0]
+
+
 @pytest.mark.parametrize(
     ("given", "sim"),
     [
@@ -109,13 +133,10 @@ def test_lockstep_on_hardware_is_a_one_line_error(
 ) -> None:
     """Each control step would wait ~lockstep_timeout for a simulator that is not there: the
     launch refuses before anything starts (and before the row is even read)."""
-    code = cli.main(["launch", "paper_robot.launch", "row:=/no/such/row.yaml", *given])
-    lines = capsys.readouterr().err.splitlines()
-    assert code == 2 and len(lines) == 1, lines
+    line = _refused(capsys, fake_roslaunch, ["paper_robot.launch", *given])
     lockstep = next(a for a in given if a.startswith("lockstep"))
-    assert lines[0].startswith(f"vinespray-ros: error: {lockstep} with {sim}"), lines
-    assert "paper_robot.launch" in lines[0] and "sim:=true" in lines[0]
-    assert fake_roslaunch.started == []
+    assert line.startswith(f"vinespray-ros: error: {lockstep} with {sim}"), line
+    assert "paper_robot.launch" in line and "sim:=true" in line
 
 
 @pytest.mark.parametrize(
@@ -135,21 +156,70 @@ def test_lockstep_with_the_simulated_robot_launches(
 
 
 def test_lockstep_on_hardware_exits_non_zero_from_the_command_line(tmp_path: Path) -> None:
-    """The real command; no roslaunch on its PATH, so that a launch that passes the check by
-    mistake fails at once instead of starting ROS."""
+    """The real command."""
     args = ["paper_robot.launch", f"row:={SHORT_ROW}", "lockstep:=true", "sim:=false"]
-    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "ROS_HOME": str(tmp_path)}
-    done = subprocess.run(
-        [sys.executable, "-m", "vinespray.ros.cli", "launch", *args],
-        env=env | {"PATH": str(Path(sys.executable).parent)},
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=False,
-    )
+    done = _launch_command(tmp_path, args)
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.splitlines() == [
         "vinespray-ros: error: lockstep:=true with sim:=false in paper_robot.launch: on hardware"
         " each control step would wait ~lockstep_timeout for a simulated robot that is not there"
         " (give sim:=true, or lockstep:=false)"
+    ]
+
+
+@pytest.mark.parametrize(
+    ("given", "lockstep"),
+    [
+        (["real_time_factor:=0"], "lockstep:=false (the default)"),
+        (["real_time_factor:=0.0", "lockstep:=false"], "lockstep:=false in"),
+        (["lockstep:=0", "real_time_factor:=0"], "lockstep:=0 in"),
+        (["real_time_factor:=0", "lockstep:=maybe"], "lockstep:=maybe in"),
+    ],
+)
+def test_fastest_without_lockstep_is_a_one_line_error(
+    fake_roslaunch: type[_FakeParent],
+    capsys: pytest.CaptureFixture[str],
+    given: list[str],
+    lockstep: str,
+) -> None:
+    """As fast as it can, the simulated robot's clock runs ahead of a controller that cannot
+    keep up, which then stops on feedback stamped in the future and never finishes: the launch
+    refuses before anything starts (and before the row is read), naming what to give."""
+    line = _refused(capsys, fake_roslaunch, ["sim.launch", *given])
+    factor = next(a for a in given if a.startswith("real_time_factor"))
+    assert line.startswith(f"vinespray-ros: error: {factor} with {lockstep}"), line
+    assert "sim.launch" in line and "give lockstep:=true" in line, line
+
+
+@pytest.mark.parametrize(
+    "given",
+    [
+        ["real_time_factor:=0", "lockstep:=true"],
+        ["real_time_factor:=0", "lockstep:=1"],
+        ["real_time_factor:=2.5"],
+        ["real_time_factor:=1", "lockstep:=false"],
+    ],
+)
+def test_fastest_with_lockstep_and_other_factors_launch(
+    fake_roslaunch: type[_FakeParent], given: list[str]
+) -> None:
+    assert cli.launch(["sim.launch", f"row:={SHORT_ROW}", *given]) == 0
+    assert [argv for _, argv in fake_roslaunch.started] == [[f"row:={SHORT_ROW}", *given]]
+
+
+def test_the_launch_help_says_fastest_needs_lockstep(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["launch", "sim.launch", "--help"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "real_time_factor:=" in x)
+    assert "0: fastest, only with lockstep:=true" in line, line
+
+
+def test_fastest_without_lockstep_exits_non_zero_from_the_command_line(tmp_path: Path) -> None:
+    """The real command."""
+    done = _launch_command(tmp_path, ["sim.launch", f"row:={SHORT_ROW}", "real_time_factor:=0"])
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.splitlines() == [
+        "vinespray-ros: error: real_time_factor:=0 with lockstep:=false (the default) in"
+        " sim.launch: the simulated robot would run ahead of the controller's clock and the"
+        " controller stop safely on feedback stamped in the future (give lockstep:=true with"
+        " real_time_factor:=0, or a real_time_factor above 0 such as 1)"
     ]

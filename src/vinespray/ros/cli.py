@@ -134,6 +134,7 @@ def _parse_launch(args: Sequence[str]) -> tuple[LaunchFile, dict[str, str]]:
         if spec.default is None and spec.name not in values:
             raise VinesprayError(f"{path.name} needs {spec.name}:=... ({spec.doc})")
     _check_lockstep(file, values)
+    _check_real_time_factor(file, values)
     return file, values
 
 
@@ -144,20 +145,54 @@ def _launch_bool(value: str | None) -> bool | None:
     return True if word in ("true", "1") else False if word in ("false", "0") else None
 
 
+def _arg_values(file: LaunchFile, values: dict[str, str], *names: str) -> list[str] | None:
+    """The values of the arguments ``names`` (given, else the file's defaults); None when the
+    file lacks one of them."""
+    defaults = {a.name: a.default for a in file.args}
+    if any(name not in defaults for name in names):
+        return None
+    return [values.get(name, defaults[name]) or "" for name in names]
+
+
+def _shown(name: str, value: str, values: dict[str, str]) -> str:
+    """``name:=value`` as an error message names it, ``(the default)`` when not given."""
+    return f"{name}:={value}" + ("" if name in values else " (the default)")
+
+
 def _check_lockstep(file: LaunchFile, values: dict[str, str]) -> None:
     """``lockstep:=true`` needs the bundled simulated robot (``sim:=true`` in a file that can
     run on hardware): with the real robot each control step would wait ``~lockstep_timeout``
     for a simulator's state that never comes."""
-    defaults = {a.name: a.default for a in file.args}
-    if "lockstep" not in defaults or "sim" not in defaults:
+    pair = _arg_values(file, values, "lockstep", "sim")
+    if pair is None:
         return
-    lockstep, sim = (values.get(k, defaults[k]) for k in ("lockstep", "sim"))
+    lockstep, sim = pair
     if _launch_bool(lockstep) and _launch_bool(sim) is False:
-        given = "" if "sim" in values else " (the default)"
         raise VinesprayError(
-            f"lockstep:={lockstep} with sim:={sim}{given} in {file.path.name}: on hardware each"
-            " control step would wait ~lockstep_timeout for a simulated robot that is not there"
-            " (give sim:=true, or lockstep:=false)"
+            f"lockstep:={lockstep} with {_shown('sim', sim, values)} in {file.path.name}: on"
+            " hardware each control step would wait ~lockstep_timeout for a simulated robot"
+            " that is not there (give sim:=true, or lockstep:=false)"
+        )
+
+
+def _check_real_time_factor(file: LaunchFile, values: dict[str, str]) -> None:
+    """``real_time_factor:=0`` (the robot as fast as it can) needs ``lockstep:=true``: without
+    it the simulated clock runs ahead of a controller that cannot keep up (any busy machine),
+    and the controller stops safely on feedback stamped in the future."""
+    pair = _arg_values(file, values, "real_time_factor", "lockstep")
+    if pair is None:
+        return
+    factor, lockstep = pair
+    try:
+        fastest = float(factor) == 0.0
+    except ValueError:
+        return  # not a number: the robot node names it
+    if fastest and not _launch_bool(lockstep):
+        raise VinesprayError(
+            f"real_time_factor:={factor} with {_shown('lockstep', lockstep, values)} in"
+            f" {file.path.name}: the simulated robot would run ahead of the controller's"
+            " clock and the controller stop safely on feedback stamped in the future (give"
+            " lockstep:=true with real_time_factor:=0, or a real_time_factor above 0 such as 1)"
         )
 
 

@@ -85,7 +85,7 @@ class SimNodeSettings:
     preset: str = "default"  # (vinespray.config.PRESETS)
     plant: Literal["", "kinematic", "physics"] = ""  # empty: the configuration's sim.plant
     rate: float = 0.0  # [Hz] step and publish rate; 0: the configuration's control rate
-    real_time_factor: float = 1.0  # sim seconds per wall second; 0: as fast as possible
+    real_time_factor: float = 1.0  # sim seconds per wall second; 0: as fast as possible (lockstep)
     lockstep: bool = False  # wait for the controller's commands after each step (tests, batch)
     lockstep_timeout: float = 0.2  # [s] wall time to wait for them before stepping anyway
     wait_for_controller: float = 30.0  # [s] wall time to wait for a controller (lockstep only)

@@ -3,8 +3,9 @@
 It takes the controller's commands (``joint_group_velocity_controller/command``, ``cmd_vel``,
 ``pump``), steps the plant at the control rate and publishes ``joint_states``, ``odom`` and, as
 the time source, ``/clock`` (run the controller with ``/use_sim_time`` true). Real time by
-default; ``~real_time_factor`` runs it faster (0: as fast as it can), and ``~lockstep`` makes each
-step wait for the controller's commands (deterministic and fast, for tests and batch runs).
+default; ``~real_time_factor`` runs it faster (0: as fast as it can, for ``~lockstep`` only), and
+``~lockstep`` makes each step wait for the controller's commands (deterministic and fast, for
+tests and batch runs).
 Like a robot's drivers it drops velocity commands older than ``~command_timeout``. Private
 parameters: :class:`vinespray.ros.settings.SimNodeSettings`.
 """

@@ -5,7 +5,7 @@
   <arg name="row" doc="row file (.yaml or .csv)"/>
   <arg name="config" default="" doc="run configuration (YAML); empty: defaults"/>
   <arg name="plant" default="kinematic" doc="robot model: kinematic or physics (MuJoCo)"/>
-  <arg name="real_time_factor" default="1.0" doc="sim seconds per wall second (0: fastest)"/>
+  <arg name="real_time_factor" default="1.0" doc="sim seconds per wall second (0: fastest, only with lockstep:=true)"/>
   <arg name="lockstep" default="false" doc="deterministic: the robot waits for each step's commands, the controller for each step's state"/>
   <arg name="log_dir" default="" doc="the controller writes its run log here"/>
   <arg name="bag" default="false" doc="also write run.bag and run.mcap into log_dir"/>
