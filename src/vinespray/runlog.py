@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
+from numpy.typing import NDArray
 
 from vinespray.config import RunConfig, config_to_yaml, load_config
 from vinespray.controller import Command, Feedback, SprayController, Status
@@ -124,6 +125,35 @@ class RunLog:
     def realtime_factor(self) -> float:
         wall = self.wall_time_s
         return self.sim_time_s / wall if wall > 0 and math.isfinite(wall) else math.inf
+
+    @property
+    def outcome(self) -> Event:
+        """How the run ended: its last status, and when the controller went into it and why. A
+        stop is dated and explained by its first status change (``stopping`` with the fault
+        that caused it), not by the ``stopped`` that followed; a log without events gives the
+        last step's status."""
+        t = self.columns["t"]
+        last = self.statuses[-1] if t.size else Status.RUNNING
+        ending = [e for e in self.events if e.status is last]
+        if not ending:
+            return Event(float(t[-1]) if t.size else 0.0, last, None, "")
+        if last not in (Status.STOPPING, Status.STOPPED):
+            return ending[-1]
+        end = max(i for i, e in enumerate(self.events) if e.status is last)
+        first = end  # back to where this stop began
+        while first > 0 and self.events[first - 1].status in (Status.STOPPING, Status.STOPPED):
+            first -= 1
+        stop = self.events[first : end + 1]
+        reason = next((e.reason for e in stop if e.reason), "")
+        fault = next((e.fault for e in stop if e.fault is not None), None)
+        return Event(stop[0].t, last, fault, reason)
+
+    def spray_pose_known(self) -> NDArray[np.bool_]:
+        """(K,) True where the spray frame's pose (``best("p_spray")`` and ``best("d_spray")``)
+        is finite. A robot's log has none before its first feedback, nor where the controller
+        went on without feedback (after a stop on feedback it refused, say)."""
+        p, d = self.best("p_spray"), self.best("d_spray")
+        return np.asarray(np.isfinite(p).all(axis=1) & np.isfinite(d).all(axis=1))
 
 
 class StepRecorder:

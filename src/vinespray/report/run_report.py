@@ -13,14 +13,46 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from vinespray.controller import Status
 from vinespray.io_util import atomic_directory
 from vinespray.report.figures import write_run_figures
 from vinespray.report.metrics import run_metrics
 from vinespray.row.model import Row
-from vinespray.runlog import RunLog, write_log
+from vinespray.runlog import LogError, RunLog, write_log
 from vinespray.spray import Deposit, agronomic_metrics, deposit, spray_metrics
 
 log = logging.getLogger(__name__)
+
+#: runs of samples without a finite spray pose listed in metrics.json (all are counted)
+MAX_SPANS = 20
+
+
+def unknown_pose_spans(run: RunLog) -> list[tuple[int, int]]:
+    """``[(first, last), ...]``: the runs of samples (indices, inclusive) whose spray pose is not
+    finite (:meth:`RunLog.spray_pose_known`), in order."""
+    unknown = ~run.spray_pose_known()
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], unknown.astype(np.int8), [0]))))
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def _spans_text(run: RunLog, spans: list[tuple[int, int]], *, most: int = 3) -> str:
+    t = run.columns["t"]
+    shown = [f"{a}-{b} (t {t[a]:.2f}-{t[b]:.2f} s)" for a, b in spans[:most]]
+    more = f" and {len(spans) - most} more runs" if len(spans) > most else ""
+    return ", ".join(shown) + more
+
+
+def _outcome_text(run: RunLog) -> str:
+    """``the run stopped at 12.30 s: REASON`` (or finished, or ended running)."""
+    end = run.outcome
+    how = {
+        Status.FINISHED: "finished",
+        Status.STOPPED: "stopped",
+        Status.STOPPING: "was stopping",
+    }.get(end.status, f"ended {end.status.value} (not finished)")
+    return f"the run {how} at {end.t:.2f} s" + (f": {end.reason}" if end.reason else "")
 
 
 def spray_deposit(
@@ -29,16 +61,30 @@ def spray_deposit(
     """Deposit of the run from the spray-frame pose (true in simulation, measured over ROS) and
     the pump, and its metrics (against ``nominal`` [L/m^2] when given, else the run's own design
     dose); on the canopy ``truth`` (its own distance from the path where it records one) instead
-    of the row the run sprayed, when given."""
+    of the row the run sprayed, when given. Samples whose pose is not finite (a robot's log
+    before its first feedback, or after a stop on refused feedback) are left out, with a
+    warning that names them and how the run ended; the pose is linear across them."""
     c = run.columns
     cfg = run.config
     canopy = truth or run.row
     canopy_y = canopy.canopy_y
+    known = run.spray_pose_known()
+    if not known.all():
+        spans = unknown_pose_spans(run)
+        names = "true" if run.has_truth else "p_spray_meas, d_spray_meas"
+        where = (
+            f"spray pose ({names}) not finite at {int((~known).sum())} of {known.size}"
+            f" samples: {_spans_text(run, spans)};"
+            f" {_outcome_text(run)}"
+        )
+        if known.sum() < 2:
+            raise LogError(f"{where}; fewer than two finite samples: no deposit to report")
+        log.warning("%s; the deposit is from the %d finite samples", where, known.sum())
     dep = deposit(
-        c["t"],
-        run.best("p_spray"),
-        run.best("d_spray"),
-        c["pump"] > 0.5,
+        c["t"][known],
+        run.best("p_spray")[known],
+        run.best("d_spray")[known],
+        c["pump"][known] > 0.5,
         row=canopy,
         canopy_y=cfg.robot.canopy_y if canopy_y is None else float(canopy_y),
         nozzle=cfg.nozzle,
@@ -63,6 +109,20 @@ def evaluate(run: RunLog, *, truth: Row | None = None) -> tuple[dict[str, Any], 
         "sprayed": run.row.source or run.row.display_name,
         "truth": (truth.source or truth.display_name) if truth is not None else None,
     }
+    end = run.outcome
+    metrics["status"] = {
+        "final": end.status.value,
+        "since_s": end.t,
+        "fault": None if end.fault is None else end.fault.value,
+        "reason": end.reason,
+    }
+    t, spans = run.columns["t"], unknown_pose_spans(run)
+    metrics["spray_poses"] = {
+        "samples": int(t.size),
+        "not_finite": int((~run.spray_pose_known()).sum()),
+        "not_finite_runs": len(spans),
+        "not_finite_spans_s": [[float(t[a]), float(t[b])] for a, b in spans[:MAX_SPANS]],
+    }
     return metrics, dep
 
 
@@ -76,6 +136,7 @@ def _summary_rows(m: dict[str, Any]) -> list[tuple[str, str]]:
     speed = m["base_speed_mps"]
     comp = m["compute_ms"]
     rows = [
+        _status_row(m),
         (
             "row",
             f"{m['row']['name'] or '-'}: {m['row']['length_m']:.2f} m, "
@@ -116,6 +177,16 @@ def _summary_rows(m: dict[str, Any]) -> list[tuple[str, str]]:
             f"{m['safety']['stops']} / {m['safety']['fallbacks']} / {m['safety']['slack_max']:.3g}",
         ),
     ]
+    poses = m.get("spray_poses", {})
+    if poses.get("not_finite"):
+        spans = ", ".join(f"{a:.2f}-{b:.2f}" for a, b in poses["not_finite_spans_s"][:3])
+        rows.append(
+            (
+                "spray pose not finite (left out of the deposit)",
+                f"{poses['not_finite']} of {poses['samples']} samples, t {spans} s"
+                + (f" ({poses['not_finite_runs']} runs)" if poses["not_finite_runs"] > 3 else ""),
+            )
+        )
     if "spray" in m:
         s = m["spray"]
         rows += [
@@ -162,6 +233,17 @@ def _summary_rows(m: dict[str, Any]) -> list[tuple[str, str]]:
             ),
         ]
     return rows
+
+
+def _status_row(m: dict[str, Any]) -> tuple[str, str]:
+    """``status``: finished, or **NOT finished** with the last status, since when and why."""
+    if m["finished"]:
+        return ("status", "finished")
+    status = m.get("status")
+    if status is None:
+        return ("status", "**NOT finished**")
+    why = f": {status['reason']}" if status["reason"] else ""
+    return ("status", f"**NOT finished**: {status['final']} since {status['since_s']:.2f} s{why}")
 
 
 def _table(rows: list[tuple[str, str]], header: tuple[str, str] = ("", "")) -> str:
