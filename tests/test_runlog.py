@@ -89,6 +89,12 @@ def _flat(value: object, path: str = "") -> dict[str, float]:
 
 
 def test_a_folder_that_is_not_a_log_is_one_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(LogError, match="absent: no such folder"):
+        read_log(tmp_path / "absent")
+    (tmp_path / "a_file").write_text("x", encoding="utf-8")
+    with pytest.raises(LogError, match="a_file: is a file, not a run's log folder"):
+        read_log(tmp_path / "a_file")
+    (tmp_path / "a_file").unlink()
     with pytest.raises(LogError, match="not a vinespray run log"):
         read_log(tmp_path)
     (tmp_path / "log.json").write_text("{", encoding="utf-8")

@@ -355,6 +355,10 @@ def read_log(log_dir: str | Path) -> RunLog:
 
     folder = Path(log_dir)
     meta_path = folder / "log.json"
+    if not folder.exists():
+        raise LogError(f"{folder}: no such folder (expected a run's log folder)")
+    if not folder.is_dir():
+        raise LogError(f"{folder}: is a file, not a run's log folder")
     for name in ("log.json", "config.yaml", "row.yaml", "trajectory.csv"):
         if not (folder / name).is_file():
             raise LogError(f"{folder}: not a vinespray run log (no {name})")
