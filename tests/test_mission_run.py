@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -229,6 +230,15 @@ def test_failing_pass_is_reported_and_the_others_finish(
     captured = capsys.readouterr()
     assert "pass b/right failed" in captured.err
     assert "INCOMPLETE, 1 pass(es) failed" in captured.out
+    # the summary's parts add up to its total (rounding aside)
+    m = re.search(
+        r"([\d.]+) h \(spraying ([\d.]+) h, turns ([\d.]+) min, \d+ refills ([\d.]+) min, "
+        r"to and from the station ([\d.]+) min\)",
+        captured.out,
+    )
+    assert m, captured.out
+    total_h, spray_h, *minutes = (float(v) for v in m.groups())
+    assert spray_h + sum(minutes) / 60 == pytest.approx(total_h, abs=0.011)
     assert "Failed passes" in (out / "report.md").read_text()
 
 

@@ -99,7 +99,8 @@ def cmd_mission(args: argparse.Namespace) -> int:
     print(
         f"{block.name}: {status}{len(doc['passes'])} passes, {t['time_s'] / 3600:.2f} h "
         f"(spraying {t['spray_time_s'] / 3600:.2f} h, turns {t['turn_time_s'] / 60:.1f} min, "
-        f"{t['refills']} refills {t['refill_time_s'] / 60:.1f} min), {t['liquid_l']:.1f} L, "
+        f"{t['refills']} refills {t['refill_time_s'] / 60:.1f} min, to and from the station "
+        f"{t['transit_time_s'] / 60:.1f} min), {t['liquid_l']:.1f} L, "
         f"{t['l_per_ha_lwa']:.0f} L/ha leaf wall; {run['passes_simulated'] - n_failed} simulated, "
         f"{run['passes_reused']} reused, {run['wall_time_s']:.1f} s on {run['executor']} "
         f"-> {args.out}/report.md"
