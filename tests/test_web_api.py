@@ -675,7 +675,10 @@ def test_vinespray_edit_refuses_bad_arguments(folder: Path, tmp_path: Path, caps
     os.chdir(folder)
     try:
         assert main(["edit", "../x.yaml", "--no-browser"]) == 2
-        assert "'..' is refused" in capsys.readouterr().err
+        assert "../x.yaml: outside the folder the editor works in" in capsys.readouterr().err
+        outside = str(tmp_path / "elsewhere" / "x.yaml")  # the path as typed, in the message
+        assert main(["edit", outside, "--no-browser"]) == 2
+        assert f"{outside}: outside the folder the editor works in" in capsys.readouterr().err
         assert main(["edit", "--image", "missing.png", "--no-browser"]) == 2
         assert "--image missing.png: no such file" in capsys.readouterr().err
         assert main(["edit", "--port", "70000", "--no-browser"]) == 2

@@ -91,6 +91,11 @@ def cmd_edit(args: argparse.Namespace) -> int:
     if args.row:
         given = Path(args.row)
         relative = os.path.relpath(given.resolve(), root) if given.is_absolute() else args.row
+        if relative.split(os.sep)[0] == "..":
+            raise VinesprayError(
+                f"{args.row}: outside the folder the editor works in ({root}); start "
+                "vinespray edit in a folder that holds the row (it saves only inside it)"
+            )
         path = resolve_inside(root, relative)  # files are saved inside the folder only
         if path.exists():
             row = load_row(args.row)
