@@ -79,6 +79,8 @@ def write_detection_figure(
     twin = ax2.twinx()
     twin.plot(detection.x, detection.depth, c="tab:orange", lw=1, label="depth [m]")
     twin.set_ylabel("depth [m]")
+    lines = ax2.get_lines() + twin.get_lines()  # one legend for both axes
+    ax2.legend(lines, [str(line.get_label()) for line in lines], loc="upper right", fontsize=8)
     ax2.set_xlabel("x along the row [m]")
     fig.tight_layout()
     save_figure(fig, path)
