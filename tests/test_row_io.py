@@ -602,3 +602,27 @@ def test_canopy_y_in_the_model_is_checked_and_a_comment_cannot_fake_it(tmp_path)
     assert Row(segments=(seg,), canopy_y=np.float32(0.5)).canopy_y == 0.5
     with pytest.raises(RowError, match="would read as the row's canopy_y"):
         save_row(Row(segments=(seg,)), tmp_path / "r.csv", comment="canopy_y: 3")
+
+
+def test_row_draft_gives_the_points_of_a_file_with_broken_geometry(tmp_path):
+    from vinespray.row.io import row_draft
+
+    broken = write(
+        tmp_path, "b.yaml", "name: n\nsegments:\n  - {x: [0, 1], lower: [1, 1], upper: [2, 0]}\n"
+    )
+    assert row_draft(broken) == {
+        "name": "n",
+        "segments": [{"x": [0.0, 1.0], "lower": [1.0, 1.0], "upper": [2.0, 0.0]}],
+    }
+    for text in (
+        "segments: 5\n",  # no structure
+        "segments:\n  - {x: [0, 1], lower: [1], upper: [2, 3]}\n",  # lengths differ
+        "segments:\n  - {x: [0, 1], lower: [1, true], upper: [2, 3]}\n",  # not a number
+        "segments:\n  - {x: [0, 1], lower: [1, .nan], upper: [2, 3]}\n",
+        "segments:\n  - {x: [0, 1], lower: [1, 1], upper: [2, 3], extra: 1}\n",
+        "segments: []\n",
+        "[",
+    ):
+        assert row_draft(write(tmp_path, "x.yaml", text)) is None, text
+    assert row_draft(write(tmp_path, "x.csv", "segment,x,lower,upper\n")) is None  # YAML only
+    assert row_draft(tmp_path) is None

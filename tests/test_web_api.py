@@ -378,14 +378,27 @@ def test_open_edits_another_file(client: TestClient, folder: Path) -> None:
     (folder / "bad.yaml").write_text(
         "segments:\n  - x: [0, 1]\n    lower: [1, 1]\n    upper: [2, 0]\n"
     )
+    (folder / "broken.yaml").write_text("segments: 5\n")  # not even the format's structure
+    res = client.post("/api/open", json={"path": "broken.yaml"})
+    assert res.status_code == 422 and "expected a list of segments" in res.json()["error"]
+    # a failed open leaves the session as it was
+    assert client.get("/api/status").json()["path"] == "demo.yaml"
+    # a file whose points break the rules opens with them, to be fixed here
     res = client.post("/api/open", json={"path": "bad.yaml"})
-    assert res.status_code == 422
+    assert res.status_code == 200, res.text
+    assert res.json()["valid"] is False and res.json()["path"] == "bad.yaml"
     assert res.json()["error"] == (
         "bad.yaml: segments[0].upper[1] = 0.0: must be greater than lower = 1.0"
     )
     assert res.json()["at"] == {"segment": 0, "field": "upper", "index": 1}
-    # a failed open leaves the session as it was
-    assert client.get("/api/status").json()["path"] == "demo.yaml"
+    row = client.get("/api/row").json()
+    assert row["segments"] == [{"x": [0.0, 1.0], "lower": [1.0, 1.0], "upper": [2.0, 0.0]}]
+    assert client.post("/api/save").status_code == 422  # not saved while invalid
+    assert client.get("/api/reference").json()["vertices"] == []
+    row["segments"][0]["upper"] = [1.5, 1.5]
+    assert client.put("/api/row", json=row).status_code == 200
+    assert client.post("/api/save").status_code == 200
+    assert float(load_row(folder / "bad.yaml").segments[0].upper[1]) == 1.5
 
 
 TALL = "segments:\n  - x: [0, 1, 2]\n    lower: [0.3, 0.3, 0.3]\n    upper: [1.0, 2.5, 1.0]\n"

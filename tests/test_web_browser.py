@@ -253,6 +253,32 @@ def test_draw_drag_undo_type_save_and_an_invalid_edit(driver: Any, tmp_path: Pat
         no_console_errors(driver)
 
 
+def test_a_file_with_a_broken_point_opens_to_be_fixed(driver: Any, tmp_path: Path) -> None:
+    # an operator's file with a lower boundary above the upper: shown with the message at the
+    # point, fixed by typing, saved (the editor refused to start on it)
+    folder = tmp_path / "work"
+    folder.mkdir()
+    bad = "segments:\n  - {x: [0.5, 1.0, 1.5], lower: [0.4, 0.45, 0.4], upper: [1.2, 0.3, 1.1]}\n"
+    (folder / "broken.yaml").write_text(bad, encoding="utf-8")
+    with editor(folder, "broken.yaml") as url:
+        open_page(driver, url)
+        assert row_in_page(driver)["segments"][0]["upper"] == [1.2, 0.3, 1.1]
+        message = "broken.yaml: segments[0].upper[1] = 0.3: must be greater than lower = 0.45"
+        assert driver.find_element("id", "validity").text == message
+        assert driver.find_element("id", "error-bubble").text == message
+        assert not driver.find_element("id", "save").is_enabled()
+        type_into(driver, "pt-1-upper", "1.3")
+        settled(driver)
+        assert driver.find_element("id", "validity").text.startswith("Valid")
+        driver.find_element("id", "save").click()
+        wait_for(
+            lambda: driver.find_element("id", "statusbar").text == "Saved broken.yaml.",
+            what="save",
+        )
+        assert load_row(folder / "broken.yaml").segments[0].upper.tolist() == [1.2, 1.3, 1.1]
+        no_console_errors(driver)
+
+
 def test_simulate_shows_the_figures(driver: Any, tmp_path: Path) -> None:
     folder = tmp_path / "work"
     folder.mkdir()

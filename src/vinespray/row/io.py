@@ -457,6 +457,38 @@ def load_row(path: str | os.PathLike[str]) -> Row:
     return parse_row_yaml(_read_text(path), source=str(path))
 
 
+def row_draft(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The points of a YAML row file that :func:`load_row` refuses for its geometry (a lower
+    boundary above the upper, x not increasing, ...), for an editor to show so that they can be
+    fixed: ``{"name", "segments": [{"x", "lower", "upper"}]}`` when the file has the format's
+    structure (segments of equally long lists of finite numbers), else None."""
+    if Path(path).is_dir() or Path(path).suffix.lower() not in YAML_SUFFIXES:
+        return None
+    try:
+        data = strict_yaml(_read_text(path), source=str(path))
+    except RowError:
+        return None
+    if not isinstance(data, Mapping) or not isinstance(data.get("segments"), list):
+        return None
+    segments = []
+    for seg in data["segments"]:
+        if not isinstance(seg, Mapping) or set(seg) != set(_SEGMENT_KEYS):
+            return None
+        fields = {key: seg[key] for key in _SEGMENT_KEYS}
+        lengths = {len(v) if isinstance(v, list) else -1 for v in fields.values()}
+        if len(lengths) != 1 or min(lengths) < 1:
+            return None
+        for values in fields.values():
+            for v in values:
+                if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                    return None
+        segments.append({key: [float(v) for v in fields[key]] for key in _SEGMENT_KEYS})
+    if not segments:
+        return None
+    name = data.get("name")
+    return {"name": name if isinstance(name, str) else "", "segments": segments}
+
+
 def save_row(row: Row, path: str | os.PathLike[str], *, comment: str | None = None) -> None:
     """Write ``row`` atomically as YAML or CSV (by suffix); ``comment`` becomes ``#`` lines at
     the top. Numbers keep full precision: :func:`load_row` gives back an equal row."""
@@ -476,6 +508,7 @@ __all__ = [
     "parse_row",
     "parse_row_yaml",
     "read_row_csv",
+    "row_draft",
     "row_to_mapping",
     "save_row",
     "write_row_csv",

@@ -74,7 +74,6 @@ def cmd_edit(args: argparse.Namespace) -> int:
         ) from None
 
     from vinespray.config import load_config
-    from vinespray.row.io import load_row
     from vinespray.web import background as bg
     from vinespray.web.app import create_app
     from vinespray.web.paths import resolve_inside
@@ -97,13 +96,15 @@ def cmd_edit(args: argparse.Namespace) -> int:
                 "vinespray edit in a folder that holds the row (it saves only inside it)"
             )
         path = resolve_inside(root, relative)  # files are saved inside the folder only
-        if path.exists():
-            row = load_row(args.row)
-        else:
+        if not path.exists():
             log.info("%s: no such file yet, starting with an empty row", args.row)
     elif back.detected is not None:
         row = back.detected
     session = EditorSession(root, config=config, row=row, path=path)
+    if path is not None and path.exists():
+        opened = session.open(relative)  # (a row with invalid points opens, to be fixed)
+        if not opened["valid"]:
+            log.warning("%s", opened["error"])
     token = secrets.token_urlsafe(24)
     sock = _listen(args.port)
     host, port = sock.getsockname()[:2]

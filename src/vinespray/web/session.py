@@ -23,7 +23,7 @@ from vinespray.errors import FeasibilityError, RowError, VinesprayError
 from vinespray.feasibility import check_row
 from vinespray.reference import LawnmowerReference, lawnmower
 from vinespray.robot import Gen3Sprayer
-from vinespray.row.io import load_row, parse_row, row_to_mapping, save_row
+from vinespray.row.io import load_row, parse_row, row_draft, row_to_mapping, save_row
 from vinespray.row.model import Row
 from vinespray.spray.flow import modulated_flow
 from vinespray.web.paths import relative_name, resolve_inside
@@ -121,6 +121,8 @@ class EditorSession:
         self.row: Row | None = None
         self.warnings: list[str] = []
         self.error: InvalidRow | None = None
+        #: the points of a file opened with invalid geometry (shown to be fixed; no valid row)
+        self.draft: dict[str, Any] | None = None
         if row is not None:
             self._edit(row)
 
@@ -157,6 +159,7 @@ class EditorSession:
         self.row = checked.row
         self.warnings = checked.warnings
         self.error = None
+        self.draft = None
 
     def put(self, data: object) -> dict[str, Any]:
         """Replace the row with ``data`` if valid (else remember that the row is invalid and
@@ -183,6 +186,8 @@ class EditorSession:
         """The row being edited (the last one the reader accepted) in the YAML format's fields
         but ``version``: ``{"name": ..., "segments": [{"x", "lower", "upper"}], ...}`` (no
         segments for a new, empty row). Fields the page does not edit pass through it."""
+        if self.draft is not None:
+            return dict(self.draft)
         if self.row is None:
             return {"name": "", "segments": []}
         return {k: v for k, v in row_to_mapping(self.row).items() if k != "version"}
@@ -211,8 +216,16 @@ class EditorSession:
             row = load_row(path)
         except RowError as exc:
             message = str(exc).replace(str(path), source, 1)
-            raise InvalidRow(message, at=locate(message)) from None
+            draft = row_draft(path)
+            if draft is None:  # not even the format's structure: nothing to show
+                raise InvalidRow(message, at=locate(message)) from None
+            # its points are shown with the error, so that the operator fixes them here
+            self.path, self.row, self.warnings = path, None, []
+            self.error, self.draft = InvalidRow(message, at=locate(message)), draft
+            log.info("editing %s (invalid: %s)", path, message)
+            return self.status()
         self.path = path
+        self.draft = None
         self._edit(row)
         log.info("editing %s", path)
         return self.status()

@@ -803,7 +803,9 @@
     S.modified = false;
     S.undo = [];
     S.redo = [];
-    S.sel = null;
+    // a file opened with a broken point: its vine's table is shown, to fix it there
+    const at = status.data.at;
+    S.sel = at && at.segment !== undefined && at.segment < S.row.segments.length ? { seg: at.segment } : null;
     const stem = S.background.kind === "scan" ? S.background.name.replace(/\.[^.]*$/, "") : "";
     $("save-path").value = S.path || (stem ? stem + ".yaml" : "row.yaml");
     fit();
