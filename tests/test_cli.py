@@ -183,3 +183,14 @@ def test_preset_and_config_together_is_one_line(tmp_path: Path) -> None:
     )  # fmt: skip
     assert "--preset paper with --config" in line and "write 'preset: paper' in it" in line
     assert not (tmp_path / "out").exists()
+
+
+def test_a_warning_is_said_once_per_command(tmp_path: Path) -> None:
+    # a pinned setting's warning comes back whenever the configuration is derived again
+    # (here: --plant replaces the simulation section); the terminal shows it once
+    cfg = tmp_path / "wide.yaml"
+    cfg.write_text("reference: {spray_width: 0.4}\n", encoding="utf-8")
+    res = _run_cli("run", str(SHORT_ROW), "--config", str(cfg), "--plant", "kinematic",
+                   "--no-paper", "--out", str(tmp_path / "out"))  # fmt: skip
+    lines = [line for line in res.stderr.splitlines() if "lays the dose only up to" in line]
+    assert len(lines) == 1, res.stderr

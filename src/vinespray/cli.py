@@ -427,6 +427,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.INFO if args.verbose else logging.WARNING,
         format="vinespray: %(levelname)s: %(message)s",
     )
+    for handler in logging.getLogger().handlers:  # (once per command: a new one each call)
+        for old in [f for f in handler.filters if isinstance(f, _SaidOnce)]:
+            handler.removeFilter(old)
+        handler.addFilter(_SaidOnce())
     func: Callable[[argparse.Namespace], int] = args.func
     debug = os.environ.get("VINESPRAY_DEBUG") == "1"
     # a kill (SIGTERM) ends a command as Ctrl-C does: workers stopped, nothing half-written
@@ -453,6 +457,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+class _SaidOnce(logging.Filter):
+    """Each message once on the terminal: a setting's warning comes back whenever the
+    configuration is derived again (another plant, the row's canopy distance)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._said: set[tuple[int, str]] = set()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        key = (record.levelno, record.getMessage())
+        if key in self._said:
+            return False
+        self._said.add(key)
+        return True
 
 
 class Terminated(KeyboardInterrupt):
