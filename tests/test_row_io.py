@@ -624,5 +624,12 @@ def test_row_draft_gives_the_points_of_a_file_with_broken_geometry(tmp_path):
         "[",
     ):
         assert row_draft(write(tmp_path, "x.yaml", text)) is None, text
-    assert row_draft(write(tmp_path, "x.csv", "segment,x,lower,upper\n")) is None  # YAML only
+    csv_text = "# name: c\nsegment,x,lower,upper\n0,0,1,2\n0,1,1,0\n"
+    assert row_draft(write(tmp_path, "c.csv", csv_text)) == {
+        "name": "c",
+        "segments": [{"x": [0.0, 1.0], "lower": [1.0, 1.0], "upper": [2.0, 0.0]}],
+    }
+    assert row_draft(write(tmp_path, "x.csv", "segment,x,lower,upper\n")) is None  # no points
+    assert row_draft(write(tmp_path, "y.csv", "segment,x,lower,upper\n0,a,1,2\n")) is None
+    assert row_draft(write(tmp_path, "z.txt", "segments: []\n")) is None
     assert row_draft(tmp_path) is None

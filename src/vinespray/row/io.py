@@ -296,7 +296,11 @@ def _csv_number(text: str, where: str) -> float:
     raise RowError(f"{where} = {show(text)}: {what}")
 
 
-def _parse_csv(text: str, source: str) -> Row:
+def _csv_groups(
+    text: str, source: str
+) -> tuple[str, float | None, list[tuple[list[list[float]], list[int]]]]:
+    """The structure of a CSV row file: its name, canopy_y and per segment its points
+    ``[x, lower, upper]`` and the file line of each (the geometry is not checked here)."""
     name = ""
     name_line = 0
     canopy_y: float | None = None
@@ -358,6 +362,11 @@ def _parse_csv(text: str, source: str) -> Row:
         raise RowError(f"{source}: no header line {','.join(CSV_HEADER)} (empty file?)")
     if not groups:
         raise RowError(f"{source}: no points after the header, at least one segment is needed")
+    return name, canopy_y, groups
+
+
+def _parse_csv(text: str, source: str) -> Row:
+    name, canopy_y, groups = _csv_groups(text, source)
     segments = []
     for i, (points, lines) in enumerate(groups):
         arr = np.array(points, dtype=float)
@@ -458,11 +467,23 @@ def load_row(path: str | os.PathLike[str]) -> Row:
 
 
 def row_draft(path: str | os.PathLike[str]) -> dict[str, Any] | None:
-    """The points of a YAML row file that :func:`load_row` refuses for its geometry (a lower
+    """The points of a row file that :func:`load_row` refuses for its geometry (a lower
     boundary above the upper, x not increasing, ...), for an editor to show so that they can be
     fixed: ``{"name", "segments": [{"x", "lower", "upper"}]}`` when the file has the format's
-    structure (segments of equally long lists of finite numbers), else None."""
-    if Path(path).is_dir() or Path(path).suffix.lower() not in YAML_SUFFIXES:
+    structure (YAML: segments of equally long lists of finite numbers; CSV: its header and
+    numbered points), else None."""
+    if Path(path).is_dir():
+        return None
+    suffix = Path(path).suffix.lower()
+    if suffix in CSV_SUFFIXES:
+        try:
+            name, _, groups = _csv_groups(_read_text(path), str(path))
+        except RowError:
+            return None
+        keys = CSV_HEADER[1:]
+        segments = [{k: [p[j] for p in points] for j, k in enumerate(keys)} for points, _ in groups]
+        return {"name": name, "segments": segments}
+    if suffix not in YAML_SUFFIXES:
         return None
     try:
         data = strict_yaml(_read_text(path), source=str(path))
@@ -485,8 +506,8 @@ def row_draft(path: str | os.PathLike[str]) -> dict[str, Any] | None:
         segments.append({key: [float(v) for v in fields[key]] for key in _SEGMENT_KEYS})
     if not segments:
         return None
-    name = data.get("name")
-    return {"name": name if isinstance(name, str) else "", "segments": segments}
+    given = data.get("name")
+    return {"name": given if isinstance(given, str) else "", "segments": segments}
 
 
 def save_row(row: Row, path: str | os.PathLike[str], *, comment: str | None = None) -> None:
