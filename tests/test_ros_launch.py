@@ -223,3 +223,14 @@ def test_fastest_without_lockstep_exits_non_zero_from_the_command_line(tmp_path:
         " controller stop safely on feedback stamped in the future (give lockstep:=true with"
         " real_time_factor:=0, or a real_time_factor above 0 such as 1)"
     ]
+
+
+def test_the_robot_node_started_by_hand_refuses_fastest_without_lockstep() -> None:
+    from vinespray.errors import ConfigError
+    from vinespray.ros.settings import SimNodeSettings, from_params
+
+    with pytest.raises(ConfigError, match=r"~real_time_factor = 0.0: 0 \(as fast as possible\)"):
+        from_params(SimNodeSettings, {"row": "r.yaml", "real_time_factor": 0.0})
+    params = {"row": "r.yaml", "real_time_factor": 0.0, "lockstep": True}
+    fast = from_params(SimNodeSettings, params)
+    assert fast.real_time_factor == 0.0

@@ -104,6 +104,13 @@ class SimNodeSettings:
         _require_joints(self.joints)
         _require_rate("rate", self.rate, allow_zero=True)
         _require_rate("real_time_factor", self.real_time_factor, allow_zero=True)
+        require(
+            self.real_time_factor != 0 or self.lockstep,
+            "real_time_factor",
+            self.real_time_factor,
+            "0 (as fast as possible) needs ~lockstep: true, else the robot runs ahead of the "
+            "controller's clock",
+        )
         _require_rate("lockstep_timeout", self.lockstep_timeout, allow_zero=False)
         _require_rate("wait_for_controller", self.wait_for_controller, allow_zero=True)
         _require_rate("command_timeout", self.command_timeout, allow_zero=False)
