@@ -28,10 +28,10 @@ from pathlib import Path
 import numpy as np
 
 from vinespray.config import RunConfig
-from vinespray.report.trajectory import read_trajectory_csv
 from vinespray.ros.local import LocalRos
 from vinespray.row.io import load_row
 from vinespray.sim.loop import simulate
+from vinespray.trajectory_csv import read_trajectory_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 ROW = ROOT / "tests" / "data" / "short_row.yaml"

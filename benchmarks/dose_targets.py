@@ -101,8 +101,7 @@ class Target:
 def measure(row: Row, *, plant: str) -> dict[str, float]:
     """One default run of ``row`` on ``plant`` and the numbers the targets judge."""
     from vinespray.config import RunConfig
-    from vinespray.report.metrics import tracking_mask
-    from vinespray.report.run_report import evaluate
+    from vinespray.evaluation import evaluate, tracking_mask
     from vinespray.sim.loop import simulate
     from vinespray.sim_settings import SimConfig
     from vinespray.spray import deposit, spray_metrics, waste_floor

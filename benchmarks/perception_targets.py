@@ -63,7 +63,7 @@ def spray_on(run, row: Row, canopy_y: float) -> dict[str, float]:
     """Coverage, waste and overdose of ``run``'s spray deposited on ``row`` at ``canopy_y``."""
     import dataclasses
 
-    from vinespray.report.run_report import spray_deposit
+    from vinespray.evaluation import spray_deposit
 
     return spray_deposit(run, truth=dataclasses.replace(row, canopy_y=canopy_y))[1]
 

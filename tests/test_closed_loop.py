@@ -12,7 +12,7 @@ import pytest
 
 from vinespray.config import RunConfig, paper_config
 from vinespray.controller import Status
-from vinespray.report.metrics import run_metrics
+from vinespray.evaluation import run_metrics
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog
 from vinespray.sim.loop import simulate

@@ -192,7 +192,7 @@ def test_run_and_nozzle_derive_the_same_geometry(boundary_pass):
 def test_a_run_with_the_boundary_pass_covers_without_overdosing(kinematic_config, short_row):
     # closed loop: with the pass's own offsets the strokes stay clear of the pass (at the
     # no-pass offsets, a copy of the derivation once used, the short row overdosed 26 %)
-    from vinespray.report.run_report import evaluate
+    from vinespray.evaluation import evaluate
     from vinespray.sim.loop import simulate
 
     config = kinematic_config.replace(reference=ReferenceConfig(boundary_pass=True))

@@ -99,7 +99,7 @@ def test_small_vines_on_the_kinematic_plant():
     what any path could reach (a check of the floor), nor above what the defaults reach today
     (20 %; the issue's 12 % lies within 1.2x of the floor: not reached, see spray/floor.py)."""
     from vinespray.config import RunConfig
-    from vinespray.report.run_report import evaluate
+    from vinespray.evaluation import evaluate
     from vinespray.sim.loop import simulate
     from vinespray.sim_settings import SimConfig
 

@@ -22,11 +22,10 @@ from matplotlib.transforms import Bbox
 from vinespray.assembly import build_run
 from vinespray.config import RunConfig
 from vinespray.controller.types import Status
+from vinespray.evaluation import evaluate, tracking_mask
 from vinespray.experiments.compare import LABELS, Comparison, MethodResult, SweepPoint
 from vinespray.report import figures as F
 from vinespray.report.comparison import dose_maps_figure, tradeoff_figure
-from vinespray.report.metrics import tracking_mask
-from vinespray.report.run_report import evaluate
 from vinespray.row import Row, load_row
 from vinespray.runlog import COLUMNS, RunLog, derived_columns
 from vinespray.sim.loop import simulate

@@ -15,7 +15,7 @@ from vinespray.cli import main
 from vinespray.config import RunConfig
 from vinespray.controller import Status
 from vinespray.controller.types import Fault
-from vinespray.report.run_report import evaluate, spray_deposit, unknown_pose_spans
+from vinespray.evaluation import evaluate, spray_deposit, unknown_pose_spans
 from vinespray.row.model import Row
 from vinespray.runlog import Event, RunLog, write_log
 from vinespray.sim.loop import simulate

@@ -29,14 +29,13 @@ from conftest import build
 from vinespray.config import RunConfig
 from vinespray.controller import Status
 from vinespray.controller.types import Fault
-from vinespray.report.metrics import run_metrics
-from vinespray.report.run_report import evaluate
-from vinespray.report.trajectory import read_trajectory_csv
+from vinespray.evaluation import evaluate, run_metrics
 from vinespray.robot import Gen3Sprayer
 from vinespray.ros.local import LocalRos
 from vinespray.row.io import load_row
 from vinespray.runlog import RunLog, read_log, spray_poses
 from vinespray.sim.loop import simulate
+from vinespray.trajectory_csv import read_trajectory_csv
 
 try:
     import rospy  # noqa: F401

@@ -12,7 +12,7 @@ import pytest
 from vinespray.cli import main
 from vinespray.config import RunConfig
 from vinespray.controller import Status
-from vinespray.report.run_report import evaluate
+from vinespray.evaluation import evaluate
 from vinespray.row.model import Row
 from vinespray.runlog import (
     COLUMNS,

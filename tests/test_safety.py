@@ -12,7 +12,7 @@ from conftest import build
 from vinespray.config import RunConfig
 from vinespray.controller import Status
 from vinespray.controller.types import Feedback
-from vinespray.report.metrics import limit_violations
+from vinespray.evaluation import limit_violations
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog
 from vinespray.sim.loop import simulate

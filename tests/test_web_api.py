@@ -23,8 +23,8 @@ from starlette.testclient import TestClient
 from vinespray.cli import main
 from vinespray.config import RunConfig
 from vinespray.errors import VinesprayError
+from vinespray.evaluation import evaluate
 from vinespray.reference import lawnmower
-from vinespray.report.run_report import evaluate
 from vinespray.row.io import load_row, row_to_mapping
 from vinespray.row.model import Row, make_segment
 from vinespray.sim.loop import simulate

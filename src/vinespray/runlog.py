@@ -315,7 +315,7 @@ class LogError(VinesprayError):
 
 def write_log(log: RunLog, out_dir: str | Path) -> list[Path]:
     """Write ``log`` into the folder ``out_dir`` (each file atomically); returns the files."""
-    from vinespray.report.trajectory import write_trajectory_csv
+    from vinespray.trajectory_csv import write_trajectory_csv
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -351,7 +351,7 @@ def read_log(log_dir: str | Path) -> RunLog:
     """Read a folder written by :func:`write_log` (a simulated run or the ROS controller's
     ``~log_dir``)."""
     from vinespray.assembly import build_run
-    from vinespray.report.trajectory import read_trajectory_csv
+    from vinespray.trajectory_csv import read_trajectory_csv
 
     folder = Path(log_dir)
     meta_path = folder / "log.json"
@@ -398,7 +398,7 @@ def read_log(log_dir: str | Path) -> RunLog:
 
 def _unflatten(flat: dict[str, FloatArray], path: Path) -> dict[str, FloatArray]:
     """Columns by name from the CSV's split ones (``q_meas_1..7``, ``p_spray_meas_x/y/z``)."""
-    from vinespray.report.trajectory import column_names
+    from vinespray.trajectory_csv import column_names
 
     layouts = {**COLUMNS, **DERIVED_COLUMNS, **TRUE_COLUMNS, **DERIVED_TRUE_COLUMNS}
     out: dict[str, FloatArray] = {}

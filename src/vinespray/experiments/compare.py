@@ -32,6 +32,7 @@ from typing import Any
 
 from vinespray.assembly import StartState, build_run
 from vinespray.config import RunConfig, paper_config, paper_reference
+from vinespray.evaluation import spray_deposit
 from vinespray.experiments.baselines import (
     ArmRange,
     ConstantSpeedPlanner,
@@ -45,7 +46,6 @@ from vinespray.experiments.baselines import (
 )
 from vinespray.reference import LawnmowerReference, SprayPath, lawnmower
 from vinespray.reference.config import CAP_MARGIN
-from vinespray.report.run_report import spray_deposit
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog
 from vinespray.schema import from_mapping, require, to_mapping

@@ -19,7 +19,7 @@ def run_pass(row: Row, config: RunConfig) -> dict[str, Any]:
     """Spray ``row`` (driving +x) in simulation with ``config`` and return :data:`PASS_METRICS`:
     the row time [s], whether the controller finished the row, the liquid sprayed [L] and the
     coverage, waste and overdose shares."""
-    from vinespray.report.run_report import evaluate
+    from vinespray.evaluation import evaluate
     from vinespray.sim.loop import simulate
 
     metrics, _ = evaluate(simulate(config, row))

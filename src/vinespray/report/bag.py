@@ -2,7 +2,7 @@
 
 :func:`write_bags` turns the columns of a :class:`~vinespray.runlog.RunLog` (see
 :data:`vinespray.runlog.COLUMNS`) into the messages the ROS nodes exchange, on the same topics
-(:mod:`vinespray.ros.names`, made absolute), stamped with the run's time. The robot's interface
+(:mod:`vinespray.ros_names`, made absolute), stamped with the run's time. The robot's interface
 is logged at every control step; status and visualisation topics at their own low rates, as the
 ROS controller node publishes them (``~status_rate``, ``~viz_rate``; defaults
 :data:`STATUS_RATE`, :data:`VIZ_RATE`, :data:`POINT_RATE`):
@@ -52,9 +52,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from vinespray import ros_names as names
 from vinespray.bagfile import Compression, Messages, write_bag
 from vinespray.controller.types import FloatArray, Status
-from vinespray.ros import names
 from vinespray.runlog import RunLog
 
 log = logging.getLogger(__name__)

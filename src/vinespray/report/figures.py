@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 
 from vinespray.controller.types import FloatArray
+from vinespray.evaluation import BoolArray, tracking_mask
 from vinespray.io_util import atomic_write
-from vinespray.report.metrics import BoolArray, tracking_mask
 from vinespray.row.model import Row
 from vinespray.runlog import RunLog
 
@@ -163,7 +163,7 @@ def tracking_figure(run: RunLog, *, against: str) -> Any:
 
     The measured path is the wide light line, the reference (solid where the pump is on, dotted
     where it is off) or the plan the thin line on top. Only the samples tracking is judged on
-    are drawn (:func:`vinespray.report.metrics.tracking_mask`). Long rows are drawn in stacked
+    are drawn (:func:`vinespray.evaluation.tracking_mask`). Long rows are drawn in stacked
     panels of at most :data:`PANEL_WIDTH` each.
 
     The short vertical pieces of the reference at a segment's ends are its boundary pass

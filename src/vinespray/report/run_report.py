@@ -13,117 +13,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from vinespray.controller import Status
+from vinespray.evaluation import evaluate, run_metrics
 from vinespray.io_util import atomic_directory
 from vinespray.report.figures import write_run_figures
-from vinespray.report.metrics import run_metrics
 from vinespray.row.model import Row
-from vinespray.runlog import LogError, RunLog, write_log
-from vinespray.spray import Deposit, agronomic_metrics, deposit, spray_metrics
+from vinespray.runlog import RunLog, write_log
 
 log = logging.getLogger(__name__)
-
-#: runs of samples without a finite spray pose listed in metrics.json (all are counted)
-MAX_SPANS = 20
-
-
-def unknown_pose_spans(run: RunLog) -> list[tuple[int, int]]:
-    """``[(first, last), ...]``: the runs of samples (indices, inclusive) whose spray pose is not
-    finite (:meth:`RunLog.spray_pose_known`), in order."""
-    unknown = ~run.spray_pose_known()
-    edges = np.flatnonzero(np.diff(np.concatenate(([0], unknown.astype(np.int8), [0]))))
-    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
-
-
-def _spans_text(run: RunLog, spans: list[tuple[int, int]], *, most: int = 3) -> str:
-    t = run.columns["t"]
-    shown = [f"{a}-{b} (t {t[a]:.2f}-{t[b]:.2f} s)" for a, b in spans[:most]]
-    more = f" and {len(spans) - most} more runs" if len(spans) > most else ""
-    return ", ".join(shown) + more
-
-
-def _outcome_text(run: RunLog) -> str:
-    """``the run stopped at 12.30 s: REASON`` (or finished, or ended running)."""
-    end = run.outcome
-    how = {
-        Status.FINISHED: "finished",
-        Status.STOPPED: "stopped",
-        Status.STOPPING: "was stopping",
-    }.get(end.status, f"ended {end.status.value} (not finished)")
-    return f"the run {how} at {end.t:.2f} s" + (f": {end.reason}" if end.reason else "")
-
-
-def spray_deposit(
-    run: RunLog, *, truth: Row | None = None, nominal: float | None = None
-) -> tuple[Deposit, dict[str, float]]:
-    """Deposit of the run from the spray-frame pose (true in simulation, measured over ROS) and
-    the pump, and its metrics (against ``nominal`` [L/m^2] when given, else the run's own design
-    dose); on the canopy ``truth`` (its own distance from the path where it records one) instead
-    of the row the run sprayed, when given. Samples whose pose is not finite (a robot's log
-    before its first feedback, or after a stop on refused feedback) are left out, with a
-    warning that names them and how the run ended; the pose is linear across them."""
-    c = run.columns
-    cfg = run.config
-    canopy = truth or run.row
-    canopy_y = canopy.canopy_y
-    known = run.spray_pose_known()
-    if not known.all():
-        spans = unknown_pose_spans(run)
-        names = "true" if run.has_truth else "p_spray_meas, d_spray_meas"
-        where = (
-            f"spray pose ({names}) not finite at {int((~known).sum())} of {known.size}"
-            f" samples: {_spans_text(run, spans)};"
-            f" {_outcome_text(run)}"
-        )
-        if known.sum() < 2:
-            raise LogError(f"{where}; fewer than two finite samples: no deposit to report")
-        log.warning("%s; the deposit is from the %d finite samples", where, known.sum())
-    dep = deposit(
-        c["t"][known],
-        run.best("p_spray")[known],
-        run.best("d_spray")[known],
-        c["pump"][known] > 0.5,
-        row=canopy,
-        canopy_y=cfg.robot.canopy_y if canopy_y is None else float(canopy_y),
-        nozzle=cfg.nozzle,
-        config=cfg.deposition,
-        reference_speed=cfg.reference.speed,
-    )
-    metrics = spray_metrics(
-        dep,
-        reference_speed=cfg.reference.speed,
-        spray_width=cfg.reference.spray_width,
-        nominal=nominal,
-    ).as_dict()
-    return dep, metrics
-
-
-def evaluate(run: RunLog, *, truth: Row | None = None) -> tuple[dict[str, Any], Deposit]:
-    """The run's metrics (including spray, measured on ``truth`` when given) and its deposit."""
-    dep, spray = spray_deposit(run, truth=truth)
-    metrics = run_metrics(run, spray=spray)
-    metrics["agronomy"] = agronomic_metrics(dep, row=truth or run.row, dose=run.config.dose)
-    metrics["canopy"] = {
-        "sprayed": run.row.source or run.row.display_name,
-        "truth": (truth.source or truth.display_name) if truth is not None else None,
-    }
-    end = run.outcome
-    metrics["status"] = {
-        "final": end.status.value,
-        "since_s": end.t,
-        "fault": None if end.fault is None else end.fault.value,
-        "reason": end.reason,
-    }
-    t, spans = run.columns["t"], unknown_pose_spans(run)
-    metrics["spray_poses"] = {
-        "samples": int(t.size),
-        "not_finite": int((~run.spray_pose_known()).sum()),
-        "not_finite_runs": len(spans),
-        "not_finite_spans_s": [[float(t[a]), float(t[b])] for a, b in spans[:MAX_SPANS]],
-    }
-    return metrics, dep
 
 
 def _fmt(value: float, digits: int = 3) -> str:

@@ -42,12 +42,12 @@ from std_msgs.msg import Bool, Float64MultiArray, Header
 from std_srvs.srv import Trigger, TriggerResponse
 from visualization_msgs.msg import MarkerArray
 
+from vinespray import ros_names as names
 from vinespray.assembly import build_run
 from vinespray.config import run_config
 from vinespray.controller import Command, Feedback, Status
 from vinespray.controller.types import Fault
 from vinespray.errors import VinesprayError
-from vinespray.ros import names
 from vinespray.ros.conversions import (
     command_msgs,
     diagnostics_msg,

@@ -33,7 +33,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from vinespray.controller.types import Command, FloatArray, Status
 from vinespray.errors import MessageError
-from vinespray.ros.names import DIAGNOSTIC_NAME
+from vinespray.ros_names import DIAGNOSTIC_NAME
 from vinespray.row.model import Row
 
 # ------------------------------------------------------------------ stamps

@@ -19,9 +19,9 @@ import numpy as np
 from vinespray.assembly import RunParts
 from vinespray.controller import Command, Feedback
 from vinespray.controller.types import FloatArray
-from vinespray.report.metrics import summary_stats
-from vinespray.report.trajectory import write_trajectory_csv
+from vinespray.evaluation import summary_stats
 from vinespray.runlog import Event, RunLog, StepRecorder, write_log
+from vinespray.trajectory_csv import write_trajectory_csv
 
 log = logging.getLogger(__name__)
 

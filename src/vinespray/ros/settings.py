@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Literal, TypeVar
 
 from vinespray.errors import ConfigError
-from vinespray.ros.names import BASE_FRAME, JOINT_NAMES, ODOM_FRAME
+from vinespray.ros_names import BASE_FRAME, JOINT_NAMES, ODOM_FRAME
 from vinespray.schema import from_mapping, require
 
 T = TypeVar("T")

@@ -27,12 +27,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64MultiArray, Header
 
+from vinespray import ros_names as names
 from vinespray.assembly import start_state
 from vinespray.config import run_config
 from vinespray.controller.types import FloatArray
 from vinespray.io_util import atomic_write
 from vinespray.robot import Gen3Sprayer
-from vinespray.ros import names
 from vinespray.ros.conversions import (
     base_velocity,
     joint_state_msg,
