@@ -529,6 +529,14 @@ def test_reference_is_the_lawnmower_of_the_row(client: TestClient) -> None:
     assert client.get("/api/reference").json()["row_time_s"] < body["row_time_s"]
 
 
+def test_reference_of_a_new_row_has_every_key(folder: Path) -> None:
+    empty = _client(folder, row_file=None).get("/api/reference").json()
+    full = _client(folder).get("/api/reference").json()
+    assert set(empty) == set(full)
+    assert empty["vertices"] == [] and empty["pump"] == []
+    assert all(v is None for k, v in empty.items() if k not in ("vertices", "pump"))
+
+
 # ------------------------------------------------------------------------------- simulation
 
 

@@ -38,11 +38,11 @@ Defaults and where they come from
 - ``profile = "gaussian"`` with ``gaussian_sigma = 0.3``: the dose falls off from the axis to the
   cone's edge, as for full-cone and most patternator-measured single-nozzle patterns; the narrow
   sigma (0.06 m on the canopy) keeps the spray that passes the foliage's edges small (measured
-  on the bundled rows, kinematic plant: sigma 0.5 wastes 16-18 % at 99 % coverage, 0.35 about
-  13 %, 0.3 about 10 %, at 1.0x, 1.3x and 1.45x the row time of 0.5). The hollow-cone ring
-  (``"hollow_cone"``, ``ring_radius = 0.7``, ``ring_width = 0.15``: an annular pattern as
-  reported for hollow-cone nozzles on patternators, e.g. Tamagnone, Balsari, Marucco, 2014, on
-  60 hollow-cone nozzle models at 5 bar; assumed shape parameters, not measured) evens out only
+  on demo_row and paper_row, kinematic plant, coverage 99.0-99.7 %: sigma 0.5 wastes 14.4-16.2 %,
+  0.35 11.0-12.2 %, 0.3 9.6-10.4 %, at 1.0x, 1.24x and 1.39x the row time of 0.5). The
+  hollow-cone ring (``"hollow_cone"``, ``ring_radius = 0.7``, ``ring_width = 0.15``: an annular
+  pattern as reported for hollow-cone nozzles on patternators, e.g. Tamagnone, Balsari,
+  Marucco, 2014, on 60 hollow-cone nozzle models at 5 bar; assumed shape parameters, not measured) evens out only
   with strokes at most 0.55 R apart (0.11 m, :func:`spray_width_for_overlap`), which makes the
   path 1.3x as long as the default's.
 - Waste and its floor: what is not laid on the foliage is the footprint's spill past the

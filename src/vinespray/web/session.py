@@ -266,7 +266,13 @@ class EditorSession:
         predicted (``tests/test_web_api.py``).
         """
         if self.row is None:
-            return {"vertices": [], "pump": [], "row_time_s": None, "liquid_l": None}
+            return {
+                "vertices": [],
+                "pump": [],
+                **dict.fromkeys(
+                    ("length_m", "duration_s", "pump_on_s", "row_time_s", "liquid_l"), None
+                ),
+            }
         cfg = self.config
         ref = lawnmower(self.row, config=cfg.reference)
         edge_s = np.diff(ref.times)
