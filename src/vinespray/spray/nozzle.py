@@ -42,9 +42,9 @@ Defaults and where they come from
   0.35 11.0-12.2 %, 0.3 9.6-10.4 %, at 1.0x, 1.24x and 1.39x the row time of 0.5). The
   hollow-cone ring (``"hollow_cone"``, ``ring_radius = 0.7``, ``ring_width = 0.15``: an annular
   pattern as reported for hollow-cone nozzles on patternators, e.g. Tamagnone, Balsari,
-  Marucco, 2014, on 60 hollow-cone nozzle models at 5 bar; assumed shape parameters, not measured) evens out only
-  with strokes at most 0.55 R apart (0.11 m, :func:`spray_width_for_overlap`), which makes the
-  path 1.3x as long as the default's.
+  Marucco, 2014, on 60 hollow-cone nozzle models at 5 bar; assumed shape parameters, not
+  measured) evens out only with strokes at most 0.55 R apart (0.11 m,
+  :func:`spray_width_for_overlap`), which makes the path 1.3x as long as the default's.
 - Waste and its floor: what is not laid on the foliage is the footprint's spill past the
   foliage's edges, so the waste of a row is about ``s P / (A + s P)`` (``P`` the foliage's
   perimeter, ``A`` its area, ``s`` the spill per metre of edge). No path of a nozzle held
