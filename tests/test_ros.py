@@ -637,6 +637,28 @@ def test_sim_launch_file_runs_the_whole_row(ros_sim_time: RosSystem, tmp_path: P
     assert run.row.name == "tiny-row"
 
 
+def test_sim_launch_without_lockstep_has_no_stops_on_future_feedback(
+    ros_sim_time: RosSystem, tmp_path: Path
+) -> None:
+    # on one /clock the robot's state can arrive stamped one tick ahead of the controller's
+    # timer: that used to stop the controller safely ("feedback stamped in the future") and
+    # resume 0.5 s later (a new user's demo_row runs took 67.6 s instead of 60.9 s)
+    # (demo_row at twice real time: the old node stopped about once a minute of its sim time)
+    system = ros_sim_time
+    row, log_dir = ROOT / "examples" / "rows" / "demo_row.yaml", tmp_path / "run"
+    proc = _launch(
+        system, "sim.launch", f"row:={row}", f"log_dir:={log_dir}", "exit_when_done:=true",
+        "plant:=kinematic", "real_time_factor:=2",
+    )  # fmt: skip
+    _wait_for("roslaunch to end with the row", lambda: proc.poll() is not None, system)
+    output = system.output("launch", tail=20_000)
+    assert proc.returncode == 0, output
+    run = read_log(log_dir)
+    assert run.finished, output
+    future = [(e.t, e.reason) for e in run.events if "future" in e.reason]  # (a start before
+    assert not future, future  # the robot's first state is "no feedback received yet": fine)
+
+
 def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "vinespray.ros.cli", *args],

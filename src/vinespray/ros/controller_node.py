@@ -185,8 +185,12 @@ class ControllerNode:
     def step(self, now: float, *, extrapolated: bool) -> None:
         """Step the controller at ``now`` [s], publish and record (called under the lock)."""
         t0 = time.perf_counter()
-        self._last_now = now
         fb = self.feedback.latest()
+        if fb is not None and now < fb.t <= now + self.dt:
+            # a state from a tick this timer has not seen yet (one /clock, the robot published
+            # first): ROS time is there, so the step is at its stamp, not stopped as "future"
+            now = fb.t
+        self._last_now = now
         if fb is not None and fb.t > now + self.timeout:
             self._future = (
                 f"feedback stamped {fb.t - now:.3f} s ahead of the controller's clock "
