@@ -28,8 +28,13 @@ def register(sub: Any) -> None:
     p.add_argument("--out", required=True, help="scan folder to write (replaced when complete)")
     p.add_argument("--width", type=int, default=848, help="image width [px] (default 848)")
     p.add_argument("--height", type=int, default=480, help="image height [px] (default 480)")
-    p.add_argument("--frame-spacing", type=_positive, default=0.4, help="travel between frames [m]")
-    p.add_argument("--seed", type=int, default=0, help="scene and noise seed")
+    p.add_argument(
+        "--frame-spacing",
+        type=_positive,
+        default=0.4,
+        help="travel between frames [m] (default 0.4)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="scene and noise seed (default 0)")
     p.add_argument("--no-next-row", action="store_true", help="no next row behind")
     p.add_argument(
         "--bag",
