@@ -198,6 +198,16 @@ def parse_row(data: object, *, source: str | None = None) -> Row:
 
     ``source`` (usually the file name) starts every error message.
     """
+    name, canopy_y, fields = _yaml_fields(data, source)
+    segments = [make_segment(**f, index=i, source=source) for i, f in enumerate(fields)]
+    return Row(segments=tuple(segments), name=name, source=source, canopy_y=canopy_y)
+
+
+def _yaml_fields(
+    data: object, source: str | None
+) -> tuple[str, float | None, list[dict[str, list[float]]]]:
+    """The structure of a parsed YAML row: its name, canopy_y and per segment its ``x``,
+    ``lower`` and ``upper`` numbers (the geometry is not checked here)."""
     pre = _prefix(source)
     if not isinstance(data, Mapping):
         raise RowError(f"{pre}expected a mapping with a 'segments' list, got {show(data)}")
@@ -238,8 +248,8 @@ def parse_row(data: object, *, source: str | None = None) -> Row:
             if key not in seg:
                 raise RowError(f"{where}.{key}: missing")
             fields[key] = _numbers(seg[key], f"{where}.{key}")
-        segments.append(make_segment(**fields, index=i, source=source))
-    return Row(segments=tuple(segments), name=name, source=source, canopy_y=canopy_y)
+        segments.append(fields)
+    return name, canopy_y, segments
 
 
 def row_to_mapping(row: Row) -> dict[str, Any]:
@@ -471,43 +481,28 @@ def row_draft(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     boundary above the upper, x not increasing, ...), for an editor to show so that they can be
     fixed: ``{"name", "segments": [{"x", "lower", "upper"}]}`` when the file has the format's
     structure (YAML: segments of equally long lists of finite numbers; CSV: its header and
-    numbered points), else None."""
+    numbered points), else None. The readers' own structural passes decide (the geometry checks
+    are what is left out)."""
     if Path(path).is_dir():
         return None
     suffix = Path(path).suffix.lower()
-    if suffix in CSV_SUFFIXES:
-        try:
-            name, _, groups = _csv_groups(_read_text(path), str(path))
-        except RowError:
-            return None
-        keys = CSV_HEADER[1:]
-        segments = [{k: [p[j] for p in points] for j, k in enumerate(keys)} for points, _ in groups]
-        return {"name": name, "segments": segments}
-    if suffix not in YAML_SUFFIXES:
-        return None
     try:
-        data = strict_yaml(_read_text(path), source=str(path))
+        if suffix in CSV_SUFFIXES:
+            name, _, groups = _csv_groups(_read_text(path), str(path))
+            keys = CSV_HEADER[1:]
+            fields = [
+                {k: [p[j] for p in points] for j, k in enumerate(keys)} for points, _ in groups
+            ]
+        elif suffix in YAML_SUFFIXES:
+            name, _, fields = _yaml_fields(strict_yaml(_read_text(path), source=str(path)), None)
+        else:
+            return None
     except RowError:
         return None
-    if not isinstance(data, Mapping) or not isinstance(data.get("segments"), list):
+    # the editor draws points: every field of a segment as long as its x
+    if any(len({len(v) for v in f.values()}) != 1 for f in fields):
         return None
-    segments = []
-    for seg in data["segments"]:
-        if not isinstance(seg, Mapping) or set(seg) != set(_SEGMENT_KEYS):
-            return None
-        fields = {key: seg[key] for key in _SEGMENT_KEYS}
-        lengths = {len(v) if isinstance(v, list) else -1 for v in fields.values()}
-        if len(lengths) != 1 or min(lengths) < 1:
-            return None
-        for values in fields.values():
-            for v in values:
-                if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                    return None
-        segments.append({key: [float(v) for v in fields[key]] for key in _SEGMENT_KEYS})
-    if not segments:
-        return None
-    given = data.get("name")
-    return {"name": given if isinstance(given, str) else "", "segments": segments}
+    return {"name": name, "segments": fields}
 
 
 def save_row(row: Row, path: str | os.PathLike[str], *, comment: str | None = None) -> None:
