@@ -595,6 +595,36 @@ def _chunks(width: IntArray, height: IntArray) -> list[slice]:
     return out
 
 
+def valve_flow(
+    t: ArrayLike,
+    p_world_spray: ArrayLike,
+    *,
+    nozzle: NozzleConfig,
+    config: DepositionConfig,
+    reference_speed: float | None = None,
+) -> FloatArray:
+    """[L/min] the flow the valve lets through along the spray frame's path ``p_world_spray``
+    ((K, 3) or (K, N, 3) at times ``t`` (K,) [s]; shape (K,) or (K, N)), the pump on: following
+    the speed within the valve's range and lag (:func:`vinespray.spray.flow.modulated_flow`,
+    which needs the ``reference_speed`` [m/s]) when ``config.modulate_flow``, else the rated
+    flow."""
+    p = np.asarray(p_world_spray, dtype=float)
+    if not config.modulate_flow:
+        return np.full(p.shape[:-1], nozzle.flow_l_per_min)
+    if reference_speed is None:
+        raise SprayInputError("reference_speed: needed when config.modulate_flow is true")
+    return modulated_flow(
+        t,
+        p,
+        nozzle=nozzle,
+        reference_speed=reference_speed,
+        min_scale=config.min_flow_scale,
+        max_scale=config.max_flow_scale,
+        time_constant=config.valve_time_constant_s,
+        along=config.flow_follows,
+    )
+
+
 def deposit(
     t: ArrayLike,
     p_world_spray: ArrayLike,
@@ -625,24 +655,8 @@ def deposit(
     if not _finite(canopy_y):
         raise SprayInputError(f"canopy_y = {canopy_y!r}: must be a finite number [m]")
     grid = grid or CanopyGrid.for_row(row, config)
-    if config.modulate_flow:
-        if reference_speed is None:
-            raise SprayInputError("reference_speed: needed when config.modulate_flow is true")
-        scale = (
-            modulated_flow(
-                ts,
-                p,
-                nozzle=nozzle,
-                reference_speed=reference_speed,
-                min_scale=config.min_flow_scale,
-                max_scale=config.max_flow_scale,
-                time_constant=config.valve_time_constant_s,
-                along=config.flow_follows,
-            )
-            / nozzle.flow_l_per_min
-        )
-    else:
-        scale = np.ones(pump.shape)
+    scale = valve_flow(ts, p, nozzle=nozzle, config=config, reference_speed=reference_speed)
+    scale = scale / nozzle.flow_l_per_min
     step = config.substep_cells * grid.cell_size
     parts = [
         _substeps_one(

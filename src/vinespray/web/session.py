@@ -25,7 +25,7 @@ from vinespray.reference import LawnmowerReference, lawnmower
 from vinespray.robot import Gen3Sprayer
 from vinespray.row.io import load_row, parse_row, row_draft, row_to_mapping, save_row
 from vinespray.row.model import Row
-from vinespray.spray.flow import modulated_flow
+from vinespray.spray.deposition import valve_flow
 from vinespray.web.paths import relative_name, resolve_inside
 
 log = logging.getLogger(__name__)
@@ -76,20 +76,9 @@ def _reference_liquid_l(ref: LawnmowerReference, config: RunConfig) -> float:
     t = np.arange(0.0, ref.duration + PREDICTION_DT, PREDICTION_DT)
     xz = ref.position(t)
     p = np.column_stack([xz[:, 0], np.zeros(t.size), xz[:, 1]])
-    nozzle, dep = config.nozzle, config.deposition
-    if dep.modulate_flow:
-        flow = modulated_flow(
-            t,
-            p,
-            nozzle=nozzle,
-            reference_speed=config.reference.speed,
-            min_scale=dep.min_flow_scale,
-            max_scale=dep.max_flow_scale,
-            time_constant=dep.valve_time_constant_s,
-            along=dep.flow_follows,
-        )
-    else:
-        flow = np.full(t.size, nozzle.flow_l_per_min)
+    flow = valve_flow(
+        t, p, nozzle=config.nozzle, config=config.deposition, reference_speed=config.reference.speed
+    )
     return float(np.sum(flow * np.asarray(ref.pump(t), dtype=float)) * PREDICTION_DT / 60.0)
 
 
@@ -261,7 +250,7 @@ class EditorSession:
         Predicted from the reference alone, as a run would follow it perfectly: the duration
         of the run's reference (from the robot's start, ``sim.lead_in`` before the row) plus
         the controller's tail; liquid is the valve's flow along it while the pump is on (the
-        flow follows the speed, :func:`vinespray.spray.flow.modulated_flow`). A kinematic run
+        flow follows the speed, :func:`vinespray.spray.deposition.valve_flow`). A kinematic run
         of ``tests/data/short_row.yaml`` takes 37.3 s and 0.0308 L against 37.2 s and 0.0304 L
         predicted (``tests/test_web_api.py``).
         """
