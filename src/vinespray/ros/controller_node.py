@@ -186,9 +186,10 @@ class ControllerNode:
         """Step the controller at ``now`` [s], publish and record (called under the lock)."""
         t0 = time.perf_counter()
         fb = self.feedback.latest()
-        if fb is not None and now < fb.t <= now + self.dt:
+        if fb is not None and now < fb.t <= now + self.timeout:
             # a state from a tick this timer has not seen yet (one /clock, the robot published
-            # first): ROS time is there, so the step is at its stamp, not stopped as "future"
+            # first, or this timer ran late on a busy machine): ROS time is there, so the step
+            # is at its stamp, not stopped as "future"; farther ahead is dropped below
             now = fb.t
         self._last_now = now
         if fb is not None and fb.t > now + self.timeout:
