@@ -194,3 +194,21 @@ def test_a_warning_is_said_once_per_command(tmp_path: Path) -> None:
                    "--no-paper", "--out", str(tmp_path / "out"))  # fmt: skip
     lines = [line for line in res.stderr.splitlines() if "lays the dose only up to" in line]
     assert len(lines) == 1, res.stderr
+
+
+def test_a_run_that_did_not_finish_never_exits_0(tmp_path: Path) -> None:
+    """Cut short by ``sim.max_duration``: ``run`` says NOT finished and exits 1 without
+    ``--strict``, and so does ``report`` on its log."""
+    config = tmp_path / "short.yaml"
+    config.write_text("sim:\n  plant: kinematic\n  max_duration: 2.0\n", encoding="utf-8")
+    out = tmp_path / "run"
+    proc = _run_cli(
+        "run", str(SHORT_ROW), "--config", str(config), "--out", str(out), "--no-paper", "-q"
+    )
+    assert proc.returncode == 1, proc.stderr
+    assert "NOT finished" in proc.stdout
+    assert "did not finish" in proc.stderr and "Traceback" not in proc.stderr
+    assert json.loads((out / "metrics.json").read_text(encoding="utf-8"))["finished"] is False
+    again = _run_cli("report", str(out), "--out", str(tmp_path / "again"), "-q")
+    assert again.returncode == 1, again.stderr
+    assert "NOT finished" in again.stdout

@@ -74,7 +74,7 @@ def test_report_of_a_stopped_log_reads_as_stopped_with_its_reason(
     write_log(log, tmp_path / "roslog")
     with caplog.at_level(logging.WARNING):
         code = main(["report", str(tmp_path / "roslog"), "--out", str(tmp_path / "rep"), "-q"])
-    assert code == 0
+    assert code == 1  # a stopped run never exits 0
     assert "NOT finished" in capsys.readouterr().out
     t, n = log.columns["t"], log.columns["t"].size
     warning = next(r.getMessage() for r in caplog.records if "not finite" in r.getMessage())

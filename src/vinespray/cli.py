@@ -35,7 +35,7 @@ log = logging.getLogger("vinespray")
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 1
-EXIT_RUN_FAILED = 1  # with --strict: the run went wrong (run_problems)
+EXIT_RUN_FAILED = 1  # the run did not finish, or (with --strict) went wrong (run_problems)
 
 #: modules that add their own sub-commands: each has ``register(subparsers)``, which adds its
 #: parsers with ``set_defaults(func=handler)``, ``handler(args) -> exit code``; they import
@@ -231,9 +231,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     problems = run_problems(metrics, config)
     for problem in problems:
         log.warning("%s", problem)
-    if problems and args.strict:
-        return EXIT_RUN_FAILED
-    return 0
+    return _exit_code(metrics, problems, strict=args.strict)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -252,6 +250,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     finally:
         progress.close()
     print(_summary(name, metrics, args.out))
+    return _exit_code(metrics, [], strict=False)
+
+
+def _exit_code(metrics: dict[str, Any], problems: list[str], *, strict: bool) -> int:
+    """A run that did not finish never exits 0; one that finished but went wrong otherwise
+    (``problems``: coverage, tracking) exits 1 only when ``strict``."""
+    if not metrics["finished"] or (problems and strict):
+        return EXIT_RUN_FAILED
     return 0
 
 
@@ -362,7 +368,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--strict",
         action="store_true",
-        help="exit 1 when the run went wrong (not finished, coverage < 90 %%, off its reference)",
+        help="exit 1 also when the finished run went wrong (coverage < 90 %%, off its reference); "
+        "a run that did not finish always exits 1",
     )
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
