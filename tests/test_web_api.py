@@ -13,7 +13,7 @@ import types
 from pathlib import Path
 from typing import Any
 
-import httpx
+import httpx2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -678,14 +678,14 @@ def test_vinespray_edit_prints_the_url_first_and_serves_the_api(folder: Path) ->
         token = match.group(2)
         for _ in range(100):
             try:
-                res = httpx.get(f"{base}/api/row", params={"token": token}, timeout=5)
+                res = httpx2.get(f"{base}/api/row", params={"token": token}, timeout=5)
                 break
-            except httpx.TransportError:
+            except httpx2.TransportError:
                 time.sleep(0.1)
         assert res.status_code == 200
         assert res.json()["name"] == "short-row"
-        assert httpx.get(f"{base}/api/row", timeout=5).status_code == 401
-        assert httpx.get(first, timeout=5).status_code == 200
+        assert httpx2.get(f"{base}/api/row", timeout=5).status_code == 401
+        assert httpx2.get(first, timeout=5).status_code == 200
     finally:
         proc.terminate()
         proc.wait(timeout=20)

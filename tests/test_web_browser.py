@@ -17,7 +17,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
+import httpx2
 import pytest
 
 from vinespray.row.io import load_row, save_row
@@ -242,12 +242,12 @@ def test_draw_drag_undo_type_save_and_an_invalid_edit(driver: Any, tmp_path: Pat
 
         # the API of the same server: refused without the token, outside the folder, invalid
         base, token = url.split("/?token=")
-        assert httpx.post(f"{base}/api/save", json={}, timeout=5).status_code == 401
+        assert httpx2.post(f"{base}/api/save", json={}, timeout=5).status_code == 401
         auth = {"Authorization": f"Bearer {token}"}
-        res = httpx.post(f"{base}/api/save", json={"path": "../out.yaml"}, headers=auth, timeout=5)
+        res = httpx2.post(f"{base}/api/save", json={"path": "../out.yaml"}, headers=auth, timeout=5)
         assert res.status_code == 403
         assert not (tmp_path / "out.yaml").exists()
-        res = httpx.post(f"{base}/api/save", json={}, headers=auth, timeout=5)
+        res = httpx2.post(f"{base}/api/save", json={}, headers=auth, timeout=5)
         assert res.status_code == 422 and message in res.json()["error"]
         assert load_row(folder / "drawn.yaml") == expected
         no_console_errors(driver)
