@@ -186,11 +186,16 @@ def test_preset_and_config_together_is_one_line(tmp_path: Path) -> None:
 
 
 def test_a_warning_is_said_once_per_command(tmp_path: Path) -> None:
-    # a pinned setting's warning comes back whenever the configuration is derived again
-    # (here: --plant replaces the simulation section); the terminal shows it once
+    # the configuration is derived again for --plant and for the row's canopy distance, which
+    # says nothing; the run says the pinned setting's warning once (and the canopy's once)
     cfg = tmp_path / "wide.yaml"
     cfg.write_text("reference: {spray_width: 0.4}\n", encoding="utf-8")
-    res = _run_cli("run", str(SHORT_ROW), "--config", str(cfg), "--plant", "kinematic",
+    row = tmp_path / "row.yaml"
+    row.write_text(SHORT_ROW.read_text(encoding="utf-8") + "canopy_y: 0.9\n", encoding="utf-8")
+    res = _run_cli("run", str(row), "--config", str(cfg), "--plant", "kinematic",
                    "--no-paper", "--out", str(tmp_path / "out"))  # fmt: skip
+    assert res.returncode == 0, res.stderr
     lines = [line for line in res.stderr.splitlines() if "lays the dose only up to" in line]
     assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("vinespray: warning: nozzle.flow_l_per_min = 0.2: ")
+    assert res.stderr.count("the canopy is 0.900 m from the path") == 1, res.stderr

@@ -4,7 +4,6 @@ checks of pinned settings, and the valve: its range, its lag, the flow following
 from __future__ import annotations
 
 import dataclasses
-import logging
 import math
 
 import numpy as np
@@ -96,10 +95,8 @@ def test_replace_derives_again_and_keeps_what_was_pinned():
     assert pinned.reference_settings.spray_width is None
 
 
-def test_pinned_speed_that_misses_the_dose_is_warned_with_the_fix(caplog):
-    with caplog.at_level(logging.WARNING, logger="vinespray.spray.dose"):
-        RunConfig(reference=ReferenceConfig(speed=0.3))
-    text = caplog.text
+def test_pinned_speed_that_misses_the_dose_is_warned_with_the_fix():
+    text = "\n".join(RunConfig(reference=ReferenceConfig(speed=0.3)).warnings())
     assert "reference.speed = 0.3" in text and "remove reference.speed" in text
 
 
@@ -107,19 +104,18 @@ def test_nozzle_too_small_or_too_large_is_warned():
     ref = ReferenceConfig()
     dose = DoseConfig()
     small = NozzleConfig(flow_l_per_min=0.05)
-    resolved = resolve_reference(ref, nozzle=small, dose=dose, warn=False)
+    resolved = resolve_reference(ref, nozzle=small, dose=dose)
     (msg,) = dose_warnings(ref, resolved, nozzle=small, dose=dose)
     assert "slower than the strokes could run" in msg
     large = NozzleConfig(flow_l_per_min=1.5)
-    resolved = resolve_reference(ref, nozzle=large, dose=dose, warn=False)
+    resolved = resolve_reference(ref, nozzle=large, dose=dose)
     (msg,) = dose_warnings(ref, resolved, nozzle=large, dose=dose)
     assert "below its 20 % minimum" in msg
 
 
-def test_the_paper_preset_is_not_warned(caplog):
-    with caplog.at_level(logging.WARNING, logger="vinespray.spray.dose"):
-        cfg = paper_config()
-    assert caplog.text == ""
+def test_the_paper_preset_is_not_warned():
+    cfg = paper_config()
+    assert cfg.warnings() == []
     assert cfg.reference.timing == "constant" and cfg.reference.speed == 0.3
 
 
@@ -178,7 +174,7 @@ def test_run_and_nozzle_derive_the_same_geometry(boundary_pass):
     nozzle = NozzleConfig()
     radius = footprint_radius(nozzle)
     resolved = resolve_reference(
-        ReferenceConfig(boundary_pass=boundary_pass), nozzle=nozzle, dose=DoseConfig(), warn=False
+        ReferenceConfig(boundary_pass=boundary_pass), nozzle=nozzle, dose=DoseConfig()
     )
     derived = reference_for_nozzle(nozzle, boundary_pass=boundary_pass)
     names = ("spray_width", "height_offset", "end_offset", "lead_out")

@@ -98,7 +98,9 @@ def _preset(args: argparse.Namespace) -> str:
 
 
 def _load(args: argparse.Namespace) -> tuple[Row, RunConfig]:
-    from vinespray.config import run_config
+    """The row and the settings of a command (``run``, ``compare``, ``validate``), whose
+    warnings it says here, once (the command derives the settings again, silently)."""
+    from vinespray.config import run_config, say_warnings
     from vinespray.row.io import load_row
 
     row = load_row(args.row)
@@ -107,6 +109,7 @@ def _load(args: argparse.Namespace) -> tuple[Row, RunConfig]:
         import dataclasses
 
         config = config.replace(sim=dataclasses.replace(config.sim, plant=args.plant))
+    say_warnings(config)
     return row, config
 
 
@@ -295,14 +298,22 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 def cmd_config(args: argparse.Namespace) -> int:
-    from vinespray.config import config_to_yaml, load_config, preset_config, run_config
+    from vinespray.config import (
+        config_to_yaml,
+        load_config,
+        preset_config,
+        run_config,
+        say_warnings,
+    )
 
     if args.check:
-        load_config(args.check)
+        say_warnings(load_config(args.check))
         print(f"{args.check}: ok")
         return 0
     if args.resolved:
-        sys.stdout.write(config_to_yaml(run_config(args.config, preset=_preset(args))))
+        config = run_config(args.config, preset=_preset(args))
+        say_warnings(config)
+        sys.stdout.write(config_to_yaml(config))
         return 0
     if args.config:
         raise ConfigError("config: --config goes with --resolved (or use --check FILE)")
@@ -427,10 +438,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.INFO if args.verbose else logging.WARNING,
         format="vinespray: %(levelname)s: %(message)s",
     )
-    for handler in logging.getLogger().handlers:  # (once per command: a new one each call)
-        for old in [f for f in handler.filters if isinstance(f, _SaidOnce)]:
-            handler.removeFilter(old)
-        handler.addFilter(_SaidOnce())
     func: Callable[[argparse.Namespace], int] = args.func
     debug = os.environ.get("VINESPRAY_DEBUG") == "1"
     # a kill (SIGTERM) ends a command as Ctrl-C does: workers stopped, nothing half-written
@@ -457,22 +464,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
-
-
-class _SaidOnce(logging.Filter):
-    """Each message once on the terminal: a setting's warning comes back whenever the
-    configuration is derived again (another plant, the row's canopy distance)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self._said: set[tuple[int, str]] = set()
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        key = (record.levelno, record.getMessage())
-        if key in self._said:
-            return False
-        self._said.add(key)
-        return True
 
 
 class Terminated(KeyboardInterrupt):

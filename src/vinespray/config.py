@@ -113,7 +113,6 @@ class RunConfig:
             mpc=self.mpc,
             base_accel_max=self.sim.base_accel_max,
             robot=self.robot,
-            warn=False,  # (below, once the settings are known to be valid)
         )
         object.__setattr__(resolved, "_settings", settings)
         object.__setattr__(self, "reference", resolved)
@@ -154,8 +153,17 @@ class RunConfig:
                 f"stroke and a turn at {ref.path_speed:g} m/s (needs >= "
                 f"{math.ceil(need / self.mpc.dt - 1e-9)} steps of {self.mpc.dt:g} s)"
             )
-        for message in dose_warnings(settings, ref, nozzle=self.nozzle, dose=self.dose):
-            log.warning("%s", message)
+        # (nothing is logged here: a configuration is derived many times per command, e.g. for
+        # another plant or the row's canopy distance; a command says :meth:`warnings` once)
+
+    def warnings(self) -> list[str]:
+        """What to change where the settings as given do not fit the dose and the valve (empty
+        when everything fits; :func:`vinespray.spray.dose.dose_warnings`). Building or
+        deriving a configuration logs nothing; a command logs these once where its run starts
+        (:func:`say_warnings`)."""
+        return dose_warnings(
+            self.reference_settings, self.reference, nozzle=self.nozzle, dose=self.dose
+        )
 
     @property
     def reference_settings(self) -> ReferenceConfig:
@@ -166,6 +174,14 @@ class RunConfig:
     def replace(self, **sections: Any) -> RunConfig:
         """A copy with whole sections replaced (auto reference fields derived again)."""
         return dataclasses.replace(self, **sections)
+
+
+def say_warnings(config: RunConfig, *, where: str = "") -> None:
+    """Log ``config``'s :meth:`RunConfig.warnings`, each once, prefixed ``where: `` if given:
+    what a run, a compare, a tune, a mission, the editor and the ROS controller call once
+    where they start (never where a configuration is merely built or derived)."""
+    for message in config.warnings():
+        log.warning("%s%s", f"{where}: " if where else "", message)
 
 
 def min_horizon_s(config: RunConfig) -> float:

@@ -6,10 +6,13 @@ Heavy modules (the simulator, Ray, Optuna, matplotlib) are imported inside the h
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from typing import Any
 
 EXIT_FAILED_PASS = 1
+
+log = logging.getLogger(__name__)
 
 
 def _executor_options(p: argparse.ArgumentParser) -> None:
@@ -71,11 +74,13 @@ def _executor(args: argparse.Namespace) -> Any:
 def cmd_mission(args: argparse.Namespace) -> int:
     from vinespray.config import load_config
     from vinespray.mission.block import load_block
-    from vinespray.mission.mission import run_mission
+    from vinespray.mission.mission import config_warnings, run_mission
     from vinespray.mission.report import write_mission
 
     block = load_block(args.block)
     config = load_config(args.config) if args.config else None
+    for message in config_warnings(block, config=config):
+        log.warning("%s", message)
     executor = _executor(args)
     progress = _progress(f"{block.name}: passes", args.quiet)
     try:
@@ -113,12 +118,14 @@ def cmd_mission(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from vinespray.config import load_config
+    from vinespray.config import load_config, say_warnings
     from vinespray.mission.tune import run_tune, write_tune
     from vinespray.row.io import load_row
 
     rows = [load_row(path) for path in args.rows]
     config = load_config(args.config) if args.config else None
+    if config is not None:
+        say_warnings(config)  # (the trials' settings derived from it say nothing)
     executor = _executor(args)
     progress = _progress("tune: trials", args.quiet)
     try:

@@ -95,10 +95,37 @@ def pass_seed(base_seed: int, p: Pass) -> int:
     return int(seq.generate_state(1)[0] >> 1)
 
 
+def row_config(block: Block, index: int, *, config: RunConfig | None) -> RunConfig:
+    """The settings of row ``index``'s passes as given: ``config`` if given, else the row's,
+    the block's or the defaults."""
+    return config or block.rows[index].config or block.config or RunConfig()
+
+
+def config_warnings(block: Block, *, config: RunConfig | None = None) -> list[str]:
+    """The warnings of the settings the mission's rows are sprayed with
+    (:meth:`RunConfig.warnings`), each once: those of ``config`` (or of the block's, for the
+    rows without their own) as they are, those of rows' own configurations with the names of
+    the rows that have them (one line for the rows whose files give the same warning)."""
+    said: dict[tuple[str, bool], list[str]] = {}  # (message, from a row's own) -> those rows
+    for r in block.rows:
+        if r.left is None and r.right is None:
+            continue  # (no pass)
+        own = config is None and r.config is not None
+        for message in row_config(block, r.index, config=config).warnings():
+            said.setdefault((message, own), []).append(r.name)
+    return [
+        f"{_rows(names)}: {message}" if own else message for (message, own), names in said.items()
+    ]
+
+
+def _rows(names: list[str]) -> str:
+    return f"row{'s' if len(names) > 1 else ''} {', '.join(names)}"
+
+
 def pass_config(block: Block, p: Pass, *, config: RunConfig | None, plant: str | None) -> RunConfig:
-    """The settings of pass ``p``: ``config`` if given, else its row's, the block's or the
-    defaults; ``plant`` overrides ``sim.plant``; its own seed (:func:`pass_seed`)."""
-    cfg = config or block.rows[p.row_index].config or block.config or RunConfig()
+    """The settings of pass ``p``: its row's (:func:`row_config`); ``plant`` overrides
+    ``sim.plant``; its own seed (:func:`pass_seed`)."""
+    cfg = row_config(block, p.row_index, config=config)
     sim = cfg.sim
     if plant is not None:
         sim = dataclasses.replace(sim, plant=plant)  # type: ignore[arg-type]

@@ -44,7 +44,7 @@ from visualization_msgs.msg import MarkerArray
 
 from vinespray import ros_names as names
 from vinespray.assembly import build_run
-from vinespray.config import run_config
+from vinespray.config import run_config, say_warnings
 from vinespray.controller import Command, Feedback, Status
 from vinespray.controller.types import Fault
 from vinespray.errors import VinesprayError
@@ -71,6 +71,7 @@ class ControllerNode:
         self.settings = settings
         self.row = load_row(settings.row)
         self.config = run_config(settings.config, preset=settings.preset)
+        say_warnings(self.config)  # (the run starts here; the sim node and the launcher say none)
         # an MPC solve longer than a control period is late on the clock the controller runs on:
         # the wall clock on a robot, the ROS clock on simulated time (which does not move while
         # a lockstep simulator waits for the controller, and does at real_time_factor 1)

@@ -32,8 +32,9 @@ m/s, 0.9x the 0.5 m/s cap) and follows the speed down to 20 %, 0.23 m/s. The spe
 limits come from the MPC's bounds and the arm's joint speed limits through the task Jacobian
 (:func:`vinespray.reference.timing.arm_speed_limits`).
 
-A setting the user pins is kept, and checked against the dose: a mismatch is logged as a warning
-that says what to change (:func:`dose_warnings`). With ``timing = "constant"`` and a pinned
+A setting the user pins is kept, and checked against the dose: a mismatch is a warning that says
+what to change (:func:`dose_warnings`), which a command logs once where its run starts
+(:func:`vinespray.config.say_warnings`). With ``timing = "constant"`` and a pinned
 ``speed`` (the paper's set-up) the dose is what flow, speed and stroke spacing give.
 """
 
@@ -41,7 +42,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import logging
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -57,7 +57,6 @@ if TYPE_CHECKING:
     from vinespray.mpc.config import MPCConfig
     from vinespray.robot.config import RobotConfig
 
-log = logging.getLogger(__name__)
 
 DEFAULT_L_PER_HA_LWA = 200.0
 """[L/ha LWA] the default dose (module docstring for the source)."""
@@ -188,12 +187,11 @@ def resolve_reference(
     mpc: MPCConfig | None = None,
     base_accel_max: float = math.inf,
     robot: RobotConfig | None = None,
-    warn: bool = True,
 ) -> ReferenceConfig:
     """``ref`` with every auto (None) field derived (module docstring): from the nozzle's
     footprint, the dose, the MPC's bounds (default ``MPCConfig()``), the vehicle's acceleration
     limit ``base_accel_max`` [m/s^2] and the arm's joint speed limits. Pinned fields are kept;
-    with ``warn`` the mismatches are logged (:func:`dose_warnings`)."""
+    nothing is logged (what does not fit: :func:`dose_warnings`)."""
     from vinespray.mpc.config import MPCConfig
 
     m = mpc or MPCConfig()
@@ -226,9 +224,6 @@ def resolve_reference(
     if out.boundary_speed is None and out.boundary_pass:
         boundary = round(BOUNDARY_SPEED_SHARE * out.path_speed, 6)
         out = dataclasses.replace(out, boundary_speed=boundary)
-    if warn:
-        for message in dose_warnings(ref, out, nozzle=nozzle, dose=dose):
-            log.warning("%s", message)
     return out
 
 

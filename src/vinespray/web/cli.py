@@ -73,7 +73,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
             f"vinespray edit needs {exc.name}: pip install 'vinespray[web]'"
         ) from None
 
-    from vinespray.config import load_config
+    from vinespray.config import load_config, say_warnings
     from vinespray.web import background as bg
     from vinespray.web.app import create_app
     from vinespray.web.paths import resolve_inside
@@ -101,6 +101,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
     elif back.detected is not None:
         row = back.detected
     session = EditorSession(root, config=config, row=row, path=path)
+    say_warnings(session.config)  # once: the page's runs derive it again, silently
     if path is not None and path.exists():
         opened = session.open(relative)  # (a row with invalid points opens, to be fixed)
         if not opened["valid"]:
