@@ -176,12 +176,13 @@ class RunConfig:
         return dataclasses.replace(self, **sections)
 
 
-def say_warnings(config: RunConfig, *, where: str = "") -> None:
-    """Log ``config``'s :meth:`RunConfig.warnings`, each once, prefixed ``where: `` if given:
-    what a run, a compare, a tune, a mission, the editor and the ROS controller call once
-    where they start (never where a configuration is merely built or derived)."""
+def say_warnings(config: RunConfig) -> None:
+    """Log ``config``'s :meth:`RunConfig.warnings`: what a run, a compare, a tune, the editor
+    and the ROS controller call once where they start, never where a configuration is merely
+    built or derived (a mission says its rows' with
+    :func:`vinespray.mission.mission.config_warnings`)."""
     for message in config.warnings():
-        log.warning("%s%s", f"{where}: " if where else "", message)
+        log.warning("%s", message)
 
 
 def min_horizon_s(config: RunConfig) -> float:
