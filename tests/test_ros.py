@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import time
+import xmlrpc.client
 from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
@@ -567,6 +568,12 @@ def test_bad_parameters_are_one_line_errors(ros_wall_time: RosSystem) -> None:
         ("c1", ["controller"], "parameter ~row = '': a row file is required"),
         ("s1", ["sim", f"_row:={SHORT_ROW}", "_plant:=wheels"], "parameter ~plant = 'wheels'"),
         ("c2", ["controller", "_row:=/no/such/row.yaml"], "/no/such/row.yaml"),
+        (
+            "c3",
+            ["controller", f"_row:={SHORT_ROW}", "_exit_when_done:=true", "_stop_timeout:=0.4"],
+            "parameter ~stop_timeout = 0.4: must be above the configuration's"
+            " controller.safety.resume_after (0.5 s)",
+        ),
     ):
         proc = ros_wall_time.node(name, *args)
         assert proc.wait(60) == 2
@@ -657,6 +664,71 @@ def test_sim_launch_without_lockstep_has_no_stops_on_future_feedback(
     assert run.finished, output
     future = [(e.t, e.reason) for e in run.events if "future" in e.reason]  # (a start before
     assert not future, future  # the robot's first state is "no feedback received yet": fine)
+
+
+def _stopped_launch(system: RosSystem, *args: str) -> subprocess.Popen[bytes]:
+    """``vinespray-ros launch sim.launch ARGS`` with ``exit_when_done:=true`` and a log_dir."""
+    log_dir = system.tmp / "run"
+    return _launch(system, "sim.launch", f"log_dir:={log_dir}", "exit_when_done:=true", *args)
+
+
+def _end_of_stopped_launch(system: RosSystem, proc: subprocess.Popen[bytes]) -> tuple[str, RunLog]:
+    """Waits for a :func:`_stopped_launch` to end on a safe stop, with the controller's code 3;
+    the launch's output and the controller's run log (written, and not a success)."""
+    _wait_for("the stopped launch to end", lambda: proc.poll() is not None, system)
+    output = system.output("launch", tail=20_000)
+    assert proc.returncode == 3, output
+    assert "the controller exited (code 3: it stopped safely before the end of the row" in output
+    run = read_log(system.tmp / "run")
+    assert not run.finished and run.events[-1].status is Status.STOPPED, run.events
+    return output, run
+
+
+def test_a_final_safe_stop_ends_the_launch_with_code_3(
+    ros_sim_time: RosSystem, tmp_path: Path
+) -> None:
+    """An MPC that fails every solve (max_iter 1) latches a safe stop at the first step: with
+    exit_when_done:=true the controller exits 3 at rest, instead of holding the robot for ever
+    with roslaunch (and a script waiting on it) never ending."""
+    config = tmp_path / "failing_mpc.yaml"
+    config.write_text("mpc:\n  max_iter: 1\n")
+    proc = _stopped_launch(ros_sim_time, f"row:={SHORT_ROW}", f"config:={config}", "lockstep:=true")
+    output, run = _end_of_stopped_launch(ros_sim_time, proc)
+    line = "exiting with code 3 (~exit_when_done): stopped safely, for good: MPC failed"
+    assert line in output, output
+    assert run.events[-1].fault is Fault.MPC_FAILED
+    assert run.sim_time_s < 1.0  # at rest within a few steps of the first
+
+
+def test_a_safe_stop_that_does_not_resume_ends_the_launch_with_code_3(
+    ros_sim_time: RosSystem,
+) -> None:
+    """The robot node killed mid-row: stale feedback stops the controller, which would resume
+    if the robot came back; it does not within ~stop_timeout (2 s), and the launch ends."""
+    system = ros_sim_time
+    status = system.probe()
+    proc = _stopped_launch(system, f"row:={SHORT_ROW}")  # (no lockstep: the robot runs alone)
+    _wait_for(
+        "the controller to spray 1 s of the row",
+        lambda: any(float(s.get("tau_s", 0)) >= 1.0 for s in _statuses(status)),
+        system,
+    )
+    code, _, uri = system.master.lookupNode("/test", "/robot")
+    assert code == 1, uri
+    pid = int(xmlrpc.client.ServerProxy(uri).getPid("/test")[2])
+    os.kill(pid, signal.SIGKILL)  # the robot node of this test's launch
+    killed = time.monotonic()
+    output, run = _end_of_stopped_launch(system, proc)
+    waited = time.monotonic() - killed
+    line = (
+        "exiting with code 3 (~exit_when_done): stopped safely and not resumed within"
+        " ~stop_timeout (2 s): stale feedback"
+    )
+    assert line in output, output
+    assert run.events[-1].fault is Fault.STALE_FEEDBACK
+    stop = next(e for e in run.events if e.fault is Fault.STALE_FEEDBACK)
+    assert run.columns["t"][-1] == pytest.approx(stop.t + 2.0, abs=0.05)  # the last step
+    print(f"\nrobot killed: the launch ended {waited:.1f} s (wall) later")
 
 
 def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:

@@ -12,8 +12,8 @@ nodes. It first checks the arguments against the file's ``<arg>`` list and loads
 configuration as the nodes will (a bad one: exit 2 with a one-line error, before anything
 starts); relative paths given as ``row:=``, ``config:=``, ``log_dir:=`` or ``robot_log:=`` are
 made absolute (the nodes run in ``ROS_HOME``). The launch ends when the controller node exits
-(``exit_when_done:=true``: after the row), with the controller's exit code. Errors are one line
-on stderr, exit code 2 for bad input.
+(``exit_when_done:=true``: 0 after the row, 3 on a safe stop it did not resume from), with the
+controller's exit code. Errors are one line on stderr, exit code 2 for bad input.
 """
 
 from __future__ import annotations
@@ -95,8 +95,9 @@ def launch_help(path: Path | None = None) -> str:
         "usage: vinespray-ros launch FILE [name:=value ...]",
         "",
         "Runs roslaunch on FILE (a bundled launch file by name, or a path) after checking the",
-        "row and configuration; the launch ends when the controller node exits (after the row",
-        "with exit_when_done:=true), with the controller's exit code. Exit 2: bad input.",
+        "row and configuration; the launch ends when the controller node exits (with",
+        "exit_when_done:=true: 0 after the row, 3 on a safe stop it did not resume from), with",
+        "the controller's exit code. Exit 2: bad input.",
         "",
     ]
     for file in [path] if path is not None else [LAUNCH_DIR / f for f in _launch_files()]:
@@ -265,11 +266,13 @@ def _run_roslaunch(file: LaunchFile, argv: list[str]) -> int:
     finally:
         parent.shutdown()
     if ended:
+        from vinespray.ros.stops import EXIT_STOPPED
+
         code = ended[0]
-        sys.stderr.write(
-            f"vinespray-ros: the controller exited ({'cleanly' if code == 0 else f'code {code}'});"
-            " the launch is shut down\n"
-        )
+        how = "cleanly" if code == 0 else f"code {code}"
+        if code == EXIT_STOPPED:
+            how += ": it stopped safely before the end of the row, its log says why"
+        sys.stderr.write(f"vinespray-ros: the controller exited ({how}); the launch is shut down\n")
         return code
     return 0
 

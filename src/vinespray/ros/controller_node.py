@@ -21,6 +21,10 @@ If ROS time stops (a simulator publishing ``/clock`` died), a wall-clock watchdo
 the controller after ``~clock_timeout``, one control period of extrapolated time per period of
 wall time, so the stale feedback stops the robot (with its usual deceleration ramp) as it would
 in real time. ROS time that jumps backwards latches a safe stop.
+
+With ``~exit_when_done`` the node exits 0 once the row is finished, and
+:data:`~vinespray.ros.stops.EXIT_STOPPED` (3) on a safe stop that is final or has not resumed
+within ``~stop_timeout`` (:class:`vinespray.ros.stops.StopWatch`), with the reason on one line.
 """
 
 from __future__ import annotations
@@ -47,7 +51,7 @@ from vinespray.assembly import build_run
 from vinespray.config import run_config
 from vinespray.controller import Command, Feedback, Status
 from vinespray.controller.types import Fault
-from vinespray.errors import VinesprayError
+from vinespray.errors import ConfigError, VinesprayError
 from vinespray.ros.conversions import (
     command_msgs,
     diagnostics_msg,
@@ -57,6 +61,7 @@ from vinespray.ros.conversions import (
 from vinespray.ros.feedback import FeedbackAssembler
 from vinespray.ros.runlog import RosRunLog
 from vinespray.ros.settings import ControllerNodeSettings, from_params
+from vinespray.ros.stops import EXIT_STOPPED, StopWatch
 from vinespray.row.io import load_row
 
 log = logging.getLogger(__name__)
@@ -83,6 +88,16 @@ class ControllerNode:
         self.canopy_y = self.config.robot.canopy_y
         self.feedback = FeedbackAssembler(settings.joints, odom_offset=settings.odom_offset)
         self.runlog = RosRunLog(self.parts)
+        resume_after = self.config.controller.safety.resume_after
+        if settings.exit_when_done and settings.stop_timeout <= resume_after:
+            raise ConfigError(
+                f"parameter ~stop_timeout = {settings.stop_timeout}: must be above the"
+                f" configuration's controller.safety.resume_after ({resume_after} s), else no"
+                " stop could resume before it ends the node"
+            )
+        self.stops = StopWatch(timeout=settings.stop_timeout)
+        self.exit_code = 0  # of main(): EXIT_STOPPED once a safe stop ended the node
+        self._held = False  # an operator's ~stop holds the controller (until ~resume)
         self._lock = threading.RLock()
         self._last_now: float | None = None  # [s] controller time of the last step
         self._real_now = math.nan  # [s] ROS time of the last timer step
@@ -131,11 +146,13 @@ class ControllerNode:
     def _on_stop(self, _req: Any) -> TriggerResponse:
         with self._lock:
             self.ctl.request_stop("stop requested over ROS (~stop)")
+            self._held = True
         return TriggerResponse(success=True, message="stopping safely; call ~resume to continue")
 
     def _on_resume(self, _req: Any) -> TriggerResponse:
         with self._lock:
             self.ctl.resume()
+            self._held = False
         return TriggerResponse(
             success=True, message="stop cleared; resuming once the feedback is good"
         )
@@ -240,6 +257,13 @@ class ControllerNode:
             self.write_log()
             if self.settings.exit_when_done:
                 rospy.signal_shutdown("row finished")
+        elif self.settings.exit_when_done and self.exit_code == 0:
+            why = self.stops.update(cmd, now=now, held=self._held)
+            if why is not None:
+                self.exit_code = EXIT_STOPPED
+                rospy.logerr(f"exiting with code {EXIT_STOPPED} (~exit_when_done): {why}")
+                self.write_log()
+                rospy.signal_shutdown(why)
 
     # ------------------------------------------------------------------ outputs
     def _stamp(self, now: float) -> rospy.Time:
@@ -349,4 +373,4 @@ def main(argv: list[str]) -> int:
         f"{'ROS clock (simulated time)' if node.sim_time else 'wall clock'})"
     )
     rospy.spin()
-    return 0
+    return node.exit_code

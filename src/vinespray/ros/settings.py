@@ -62,7 +62,9 @@ class ControllerNodeSettings:
     lockstep_timeout: float = 0.2  # [s] wall time to wait for it before stepping without it
     log_dir: str = ""  # write trajectory.csv, metrics.json, events.json here at the end
     bag: bool = False  # also write run.bag (ROS 1) and run.mcap (ROS 2, CDR) into log_dir
-    exit_when_done: bool = False  # shut the node down once the row is finished
+    exit_when_done: bool = False  # exit once the row is finished (0) or on a safe stop (3)
+    stop_timeout: float = 2.0  # [s] with exit_when_done: a stop that clears by itself (stale
+    # feedback, ...) ends the node if it has not resumed this long after it began
 
     def __post_init__(self) -> None:
         require(bool(self.row), "row", self.row, "a row file is required (~row)")
@@ -73,6 +75,7 @@ class ControllerNodeSettings:
         _require_rate("viz_rate", self.viz_rate, allow_zero=True)
         _require_rate("clock_timeout", self.clock_timeout, allow_zero=False)
         _require_rate("lockstep_timeout", self.lockstep_timeout, allow_zero=False)
+        _require_rate("stop_timeout", self.stop_timeout, allow_zero=False)
         require(not self.bag or bool(self.log_dir), "bag", self.bag, "needs ~log_dir")
 
 

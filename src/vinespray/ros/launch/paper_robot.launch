@@ -9,7 +9,7 @@
   <arg name="odom_offset" default="0.0" doc="[m] row x of the odometry origin"/>
   <arg name="log_dir" default="" doc="the controller writes its run log here"/>
   <arg name="bag" default="false" doc="also write run.bag and run.mcap into log_dir"/>
-  <arg name="exit_when_done" default="false" doc="the controller exits after the row (vinespray-ros launch then ends the launch)"/>
+  <arg name="exit_when_done" default="false" doc="the controller exits after the row (code 0) or on a safe stop it does not resume from (code 3); vinespray-ros launch then ends the launch"/>
   <arg name="sim" default="false" doc="start the bundled simulated robot instead of hardware"/>
   <arg name="plant" default="physics" doc="with sim:=true: kinematic or physics"/>
   <arg name="lockstep" default="false" doc="needs sim:=true: the robot waits for each step, the controller for its state"/>

@@ -10,7 +10,7 @@
   <arg name="log_dir" default="" doc="the controller writes its run log here"/>
   <arg name="bag" default="false" doc="also write run.bag and run.mcap into log_dir"/>
   <arg name="robot_log" default="" doc="the robot writes its own log (.npz) here"/>
-  <arg name="exit_when_done" default="false" doc="the controller exits after the row (vinespray-ros launch then ends the launch)"/>
+  <arg name="exit_when_done" default="false" doc="the controller exits after the row (code 0) or on a safe stop it does not resume from (code 3); vinespray-ros launch then ends the launch"/>
 
   <param name="/use_sim_time" value="true"/>
 
