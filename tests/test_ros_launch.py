@@ -229,8 +229,78 @@ def test_the_robot_node_started_by_hand_refuses_fastest_without_lockstep() -> No
     from vinespray.errors import ConfigError
     from vinespray.ros.settings import SimNodeSettings, from_params
 
-    with pytest.raises(ConfigError, match=r"~real_time_factor = 0.0: 0 \(as fast as possible\)"):
+    with pytest.raises(ConfigError) as error:
         from_params(SimNodeSettings, {"row": "r.yaml", "real_time_factor": 0.0})
+    assert str(error.value) == (
+        "parameter ~real_time_factor = 0.0 with ~lockstep = False: the simulated robot would run"
+        " ahead of the controller's clock and the controller stop safely on feedback stamped in"
+        " the future (give ~lockstep: true with ~real_time_factor: 0, or a ~real_time_factor"
+        " above 0 such as 1)"
+    )
     params = {"row": "r.yaml", "real_time_factor": 0.0, "lockstep": True}
     fast = from_params(SimNodeSettings, params)
     assert fast.real_time_factor == 0.0
+
+
+ROBOT_LAUNCH = """<launch>
+  <arg name="row"/>
+  <arg name="speed" default="1" doc="sim seconds per wall second"/>
+  <arg name="step_by_step" default="false"/>
+  <arg name="second" default="false"/>
+  <node pkg="vinespray_ros" type="vinespray_node" name="robot" args="sim">
+    <param name="row" value="$(arg row)"/>
+    <param name="real_time_factor" value="$(arg speed)"/>
+    <param name="lockstep" value="$(arg step_by_step)"/>
+  </node>
+  <node pkg="vinespray_ros" type="vinespray_node" name="spray_controller" args="controller">
+    <param name="row" value="$(arg row)"/>
+  </node>
+  <node if="$(arg second)" pkg="vinespray_ros" type="vinespray_node" name="fast" args="sim">
+    <param name="row" value="$(arg row)"/>
+    <param name="real_time_factor" value="0"/>
+  </node>
+</launch>
+"""
+
+
+@pytest.mark.parametrize(
+    ("given", "line"),
+    [
+        (
+            ["speed:=0"],
+            "speed:=0 with step_by_step:=false (the default) in robots.launch: the simulated robot"
+            " would run ahead of the controller's clock and the controller stop safely on feedback"
+            " stamped in the future (give step_by_step:=true with speed:=0, or a speed above 0"
+            " such as 1)",
+        ),
+        (
+            ["second:=true"],
+            "fast's ~real_time_factor = 0 with fast's ~lockstep = False (the node's default) in"
+            " robots.launch: the simulated robot would run ahead of the controller's clock and the"
+            " controller stop safely on feedback stamped in the future (give fast's ~lockstep: true"
+            " with fast's ~real_time_factor: 0, or a ~real_time_factor above 0 such as 1)",
+        ),
+        (["speed:=0", "step_by_step:=true"], None),
+        (["second:=false"], None),  # the node that would be too fast is not started
+        (["speed:=fast"], None),  # not a number: the robot node says so
+    ],
+)
+def test_the_launch_checks_the_robot_nodes_own_rule_on_what_the_file_gives_them(
+    fake_roslaunch: type[_FakeParent],
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+    given: list[str],
+    line: str | None,
+) -> None:
+    """The rule is the robot node's (``vinespray.ros.settings``), applied to the parameters
+    the launch file sets from its arguments, whatever their names: not a second copy of it
+    that knows sim.launch."""
+    path = tmp_path / "robots.launch"
+    path.write_text(ROBOT_LAUNCH)
+    code = cli.main(["launch", str(path), f"row:={SHORT_ROW}", *given])
+    errors = capsys.readouterr().err.splitlines()
+    if line is None:
+        assert code == 0 and len(fake_roslaunch.started) == 1, errors
+    else:
+        assert code == 2 and errors == [f"vinespray-ros: error: {line}"]
+        assert fake_roslaunch.started == []

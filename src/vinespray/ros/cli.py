@@ -18,14 +18,16 @@ controller's exit code. Errors are one line on stderr, exit code 2 for bad input
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
+import re
 import shutil
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 from xml.etree import ElementTree
 
 from vinespray.errors import VinesprayError
@@ -63,16 +65,31 @@ class LaunchArg(NamedTuple):
     doc: str
 
 
+class LaunchNode(NamedTuple):
+    """One vinespray node of a launch file (``type="vinespray_node"``), as written."""
+
+    name: str
+    kind: str  # the first word of its args: "controller" or "sim"
+    params: dict[str, str]  # its ``<param name=... value=...>``, ``$(arg ...)`` not substituted
+    when: str  # its ``if`` ("": always)
+    unless: str  # its ``unless`` ("": never)
+
+
 class LaunchFile(NamedTuple):
     """What ``vinespray-ros launch`` needs of a launch file, read from it once."""
 
     path: Path
     args: tuple[LaunchArg, ...]  # its top-level ``<arg>`` elements
-    controllers: tuple[str, ...]  # names of its vinespray controller nodes (args="controller")
+    nodes: tuple[LaunchNode, ...]  # its vinespray nodes
+
+    @property
+    def controllers(self) -> tuple[str, ...]:
+        """The names of its vinespray controller nodes."""
+        return tuple(n.name for n in self.nodes if n.kind == "controller")
 
 
 def read_launch(path: Path) -> LaunchFile:
-    """The launch file at ``path``: its ``<arg>`` list and its controller nodes."""
+    """The launch file at ``path``: its ``<arg>`` list and its vinespray nodes."""
     try:
         root = ElementTree.parse(path).getroot()
     except (OSError, ElementTree.ParseError) as exc:
@@ -81,12 +98,18 @@ def read_launch(path: Path) -> LaunchFile:
         LaunchArg(a.get("name", ""), a.get("default", a.get("value")), a.get("doc", ""))
         for a in root.findall("arg")
     )
-    controllers = tuple(
-        n.get("name", "")
+    nodes = tuple(
+        LaunchNode(
+            name=n.get("name", ""),
+            kind=((n.get("args") or "").split() or [""])[0],
+            params={p.get("name", ""): p.get("value", "") for p in n.findall("param")},
+            when=n.get("if", ""),
+            unless=n.get("unless", ""),
+        )
         for n in root.iter("node")
-        if n.get("type") == "vinespray_node" and (n.get("args") or "").split()[:1] == ["controller"]
+        if n.get("type") == "vinespray_node"
     )
-    return LaunchFile(path, args, controllers)
+    return LaunchFile(path, args, nodes)
 
 
 def launch_help(path: Path | None = None) -> str:
@@ -176,24 +199,88 @@ def _check_lockstep(file: LaunchFile, values: dict[str, str]) -> None:
         )
 
 
+_ARG = re.compile(r"\$\(arg ([^)\s]+)\)")
+
+
+def _substituted(text: str, file: LaunchFile, values: dict[str, str]) -> str | None:
+    """``text`` with each ``$(arg name)`` replaced as roslaunch will; None when it holds another
+    substitution (``$(find ...)``, ...) or an argument the file lacks (roslaunch reports that)."""
+    defaults = {a.name: a.default for a in file.args}
+    if any(name not in defaults for name in _ARG.findall(text)):
+        return None
+    out = _ARG.sub(lambda m: values.get(m[1], defaults[m[1]]) or "", text)
+    return None if "$(" in out else out
+
+
+def _started(node: LaunchNode, file: LaunchFile, values: dict[str, str]) -> bool:
+    """Whether roslaunch starts ``node`` (its ``if`` and ``unless``; an unclear one: yes)."""
+    when = _substituted(node.when, file, values) if node.when else "true"
+    unless = _substituted(node.unless, file, values) if node.unless else "false"
+    return _launch_bool(when) is not False and _launch_bool(unless) is not True
+
+
+@dataclasses.dataclass(frozen=True)
+class _ArgNaming:
+    """A robot node's settings named, in an error, by the launch arguments that set them
+    (:class:`vinespray.ros.settings.Naming`)."""
+
+    file: LaunchFile
+    values: dict[str, str]
+    node: LaunchNode
+    defaults: dict[str, Any]  # the node's settings when the file does not set them
+
+    @property
+    def where(self) -> str:
+        return f" in {self.file.path.name}"
+
+    def _arg(self, field: str) -> str | None:
+        """The argument that alone sets the node's ``~field``, if one does."""
+        found = _ARG.fullmatch(self.node.params.get(field, "").strip())
+        return found[1] if found else None
+
+    def name(self, field: str) -> str:
+        return self._arg(field) or f"~{field}"
+
+    def given(self, field: str) -> str:
+        arg = self._arg(field)
+        if arg is not None:
+            (value,) = _arg_values(self.file, self.values, arg) or [""]
+            return _shown(arg, value, self.values)
+        if field in self.node.params:
+            return f"{self.node.name}'s ~{field} = {self.node.params[field]}"
+        return f"{self.node.name}'s ~{field} = {self.defaults[field]!r} (the node's default)"
+
+    def give(self, field: str, value: str) -> str:
+        arg = self._arg(field)
+        return f"{arg}:={value}" if arg is not None else f"{self.node.name}'s ~{field}: {value}"
+
+
 def _check_real_time_factor(file: LaunchFile, values: dict[str, str]) -> None:
-    """``real_time_factor:=0`` (the robot as fast as it can) needs ``lockstep:=true``: without
-    it the simulated clock runs ahead of a controller that cannot keep up (any busy machine),
-    and the controller stops safely on feedback stamped in the future."""
-    pair = _arg_values(file, values, "real_time_factor", "lockstep")
-    if pair is None:
-        return
-    factor, lockstep = pair
-    try:
-        fastest = float(factor) == 0.0
-    except ValueError:
-        return  # not a number: the robot node names it
-    if fastest and not _launch_bool(lockstep):
-        raise VinesprayError(
-            f"real_time_factor:={factor} with {_shown('lockstep', lockstep, values)} in"
-            f" {file.path.name}: the simulated robot would run ahead of the controller's"
-            " clock and the controller stop safely on feedback stamped in the future (give"
-            " lockstep:=true with real_time_factor:=0, or a real_time_factor above 0 such as 1)"
+    """The robot node's own rule (``real_time_factor`` 0 needs ``lockstep``:
+    :func:`vinespray.ros.settings.require_lockstep_when_fastest`) on the values the launch would
+    give each robot node it starts, so that the launch fails before anything starts, naming
+    the launch arguments."""
+    from vinespray.ros.settings import SimNodeSettings, require_lockstep_when_fastest
+
+    defaults: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(SimNodeSettings)}
+    for node in file.nodes:
+        if node.kind != "sim" or not _started(node, file, values):
+            continue
+        given = {f: node.params[f] for f in ("real_time_factor", "lockstep") if f in node.params}
+        raw = {field: _substituted(text, file, values) for field, text in given.items()}
+        if None in raw.values():
+            continue  # a substitution only roslaunch can make
+        factor, lockstep = raw.get("real_time_factor"), raw.get("lockstep")
+        try:
+            fastest = float(factor) if factor is not None else float(defaults["real_time_factor"])
+        except ValueError:
+            continue  # not a number: the robot node names it
+        require_lockstep_when_fastest(
+            real_time_factor=fastest,
+            lockstep=(
+                _launch_bool(lockstep) is True if lockstep is not None else defaults["lockstep"]
+            ),
+            naming=_ArgNaming(file, values, node, defaults),
         )
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal, Protocol, TypeVar
 
 from vinespray.errors import ConfigError
 from vinespray.ros_names import BASE_FRAME, JOINT_NAMES, ODOM_FRAME
@@ -25,7 +25,67 @@ def from_params(cls: type[T], params: Mapping[str, Any]) -> T:
     try:
         return from_mapping(cls, params)
     except ConfigError as exc:
-        raise ConfigError(f"parameter ~{exc}") from None
+        message = str(exc)  # (a rule between parameters names them itself: ~a = 1 with ~b ...)
+        raise ConfigError(f"parameter {'' if message.startswith('~') else '~'}{message}") from None
+
+
+class Naming(Protocol):
+    """How an error about settings names them: as a node's parameters (:class:`ParamNaming`) or
+    as the launch arguments that set them (``vinespray-ros launch``)."""
+
+    @property
+    def where(self) -> str:
+        """Appended to the settings as given: "" or " in sim.launch"."""
+        ...
+
+    def name(self, field: str) -> str:
+        """The setting ``field`` itself: ``~lockstep``."""
+        ...
+
+    def given(self, field: str) -> str:
+        """The setting ``field`` as it was given: ``~lockstep = False``."""
+        ...
+
+    def give(self, field: str, value: str) -> str:
+        """The setting ``field`` set to ``value`` (as the user would write it): ``~lockstep:
+        true``."""
+        ...
+
+
+@dataclass(frozen=True)
+class ParamNaming:
+    """Settings named as the private parameters of a node (``settings``: the node's settings)."""
+
+    settings: object
+    where: str = ""
+
+    def name(self, field: str) -> str:
+        return f"~{field}"
+
+    def given(self, field: str) -> str:
+        return f"~{field} = {getattr(self.settings, field)!r}"
+
+    def give(self, field: str, value: str) -> str:
+        return f"~{field}: {value}"
+
+
+def require_lockstep_when_fastest(
+    *, real_time_factor: float, lockstep: bool, naming: Naming
+) -> None:
+    """The simulated robot as fast as it can (``real_time_factor`` 0) needs ``lockstep``: without
+    it the robot's clock runs ahead of a controller that cannot keep up (any busy machine), and
+    the controller stops safely on feedback stamped in the future. Raises :class:`ConfigError`
+    naming the two settings as ``naming`` does (the robot node's settings and, before roslaunch
+    starts it, ``vinespray-ros launch``: the one place of this rule)."""
+    if real_time_factor != 0 or lockstep:
+        return
+    n = naming
+    raise ConfigError(
+        f"{n.given('real_time_factor')} with {n.given('lockstep')}{n.where}: the simulated robot"
+        " would run ahead of the controller's clock and the controller stop safely on feedback"
+        f" stamped in the future (give {n.give('lockstep', 'true')} with"
+        f" {n.give('real_time_factor', '0')}, or a {n.name('real_time_factor')} above 0 such as 1)"
+    )
 
 
 def _require_rate(name: str, value: float, *, allow_zero: bool) -> None:
@@ -107,12 +167,10 @@ class SimNodeSettings:
         _require_joints(self.joints)
         _require_rate("rate", self.rate, allow_zero=True)
         _require_rate("real_time_factor", self.real_time_factor, allow_zero=True)
-        require(
-            self.real_time_factor != 0 or self.lockstep,
-            "real_time_factor",
-            self.real_time_factor,
-            "0 (as fast as possible) needs ~lockstep: true, else the robot runs ahead of the "
-            "controller's clock",
+        require_lockstep_when_fastest(
+            real_time_factor=self.real_time_factor,
+            lockstep=self.lockstep,
+            naming=ParamNaming(self),
         )
         _require_rate("lockstep_timeout", self.lockstep_timeout, allow_zero=False)
         _require_rate("wait_for_controller", self.wait_for_controller, allow_zero=True)
