@@ -707,7 +707,7 @@ def test_a_safe_stop_that_does_not_resume_ends_the_launch_with_code_3(
     if the robot came back; it does not within ~stop_timeout (2 s), and the launch ends."""
     system = ros_sim_time
     status = system.probe()
-    proc = _stopped_launch(system, f"row:={SHORT_ROW}")  # (no lockstep: the robot runs alone)
+    proc = _stopped_launch(system, f"row:={SHORT_ROW}", "lockstep:=true")  # (no stop before)
     _wait_for(
         "the controller to spray 1 s of the row",
         lambda: any(float(s.get("tau_s", 0)) >= 1.0 for s in _statuses(status)),
@@ -725,8 +725,8 @@ def test_a_safe_stop_that_does_not_resume_ends_the_launch_with_code_3(
         " ~stop_timeout (2 s): stale feedback"
     )
     assert line in output, output
-    assert run.events[-1].fault is Fault.STALE_FEEDBACK
-    stop = next(e for e in run.events if e.fault is Fault.STALE_FEEDBACK)
+    stop = [e for e in run.events if e.status is Status.STOPPING][-1]
+    assert stop.fault is run.events[-1].fault is Fault.STALE_FEEDBACK, run.events
     assert run.columns["t"][-1] == pytest.approx(stop.t + 2.0, abs=0.05)  # the last step
     print(f"\nrobot killed: the launch ended {waited:.1f} s (wall) later")
 
