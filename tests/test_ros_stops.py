@@ -18,7 +18,7 @@ from vinespray.controller.types import Fault, Feedback
 from vinespray.errors import SolverError
 from vinespray.mpc import MPCConfig
 from vinespray.robot import Gen3Sprayer
-from vinespray.ros.stops import FINAL_FAULTS, StopWatch
+from vinespray.ros.stops import StopWatch
 from vinespray.row.model import Row
 from vinespray.sim.plants import Plant
 from vinespray.sim_settings import SimConfig
@@ -35,28 +35,32 @@ def _cmd(status: Status, fault: Fault | None, *, moving: bool = False) -> Comman
 def test_the_rules_on_single_commands() -> None:
     watch = StopWatch(timeout=TIMEOUT)
     stale = _cmd(Status.STOPPED, Fault.STALE_FEEDBACK)
-    assert watch.update(stale, now=10.0) is None  # the stop begins: the time-out starts
-    assert watch.update(stale, now=11.9) is None
-    why = watch.update(stale, now=12.0)
+    assert (
+        watch.update(stale, now=10.0, latched=False) is None
+    )  # the stop begins: the time-out starts
+    assert watch.update(stale, now=11.9, latched=False) is None
+    why = watch.update(stale, now=12.0, latched=False)
     assert why == "stopped safely and not resumed within ~stop_timeout (2 s): why"
     # resuming resets it; a stop still ramping down waits for rest
-    assert watch.update(_cmd(Status.RUNNING, None), now=12.1) is None
+    assert watch.update(_cmd(Status.RUNNING, None), now=12.1, latched=False) is None
     for moving in (True, False):  # the command that reaches rest still says "stopping"
         final = _cmd(Status.STOPPING, Fault.MPC_FAILED, moving=moving)
-        assert watch.update(final, now=12.2) is None
-    assert watch.update(_cmd(Status.STOPPED, Fault.MPC_FAILED), now=12.3) == (
+        assert watch.update(final, now=12.2, latched=True) is None
+    assert watch.update(_cmd(Status.STOPPED, Fault.MPC_FAILED), now=12.3, latched=True) == (
         "stopped safely, for good: why"
     )
     # not stops: waiting for the first feedback, an operator's ~stop, running or finished
-    for cmd, held in (
-        (_cmd(Status.STOPPING, Fault.NO_FEEDBACK), False),
-        (_cmd(Status.STOPPED, Fault.STOP_REQUESTED), True),
-        (_cmd(Status.DEGRADED, Fault.MPC_FALLBACK), False),
-        (_cmd(Status.FINISHED, None), False),
+    for cmd, latched, held in (
+        (_cmd(Status.STOPPING, Fault.NO_FEEDBACK), False, False),
+        (_cmd(Status.STOPPED, Fault.STOP_REQUESTED), True, True),
+        (_cmd(Status.DEGRADED, Fault.MPC_FALLBACK), False, False),
+        (_cmd(Status.FINISHED, None), False, False),
     ):
         watch = StopWatch(timeout=TIMEOUT)
-        assert all(watch.update(cmd, now=t, held=held) is None for t in (0.0, 5.0, 50.0)), cmd
-    assert StopWatch(timeout=TIMEOUT).update(_cmd(Status.STOPPED, Fault.STOP_REQUESTED), now=0.0)
+        ends = [watch.update(cmd, now=t, latched=latched, held=held) for t in (0.0, 5.0, 50.0)]
+        assert ends == [None] * 3, cmd
+    stopped = _cmd(Status.STOPPED, Fault.STOP_REQUESTED)
+    assert StopWatch(timeout=TIMEOUT).update(stopped, now=0.0, latched=True)
 
 
 class _Loop:
@@ -92,7 +96,7 @@ class _Loop:
             self.commands.append(cmd)
             self.plant.apply(cmd.v_base, cmd.qdot)
             self.plant.advance(self.dt)
-            why = self.watch.update(cmd, now=now)
+            why = self.watch.update(cmd, now=now, latched=self.ctl.latched)
             if why is not None:
                 return now, why
         return None
@@ -120,6 +124,7 @@ def test_a_dropout_that_does_not_clear_ends_the_run_after_the_time_out(short_row
     assert t_stop == pytest.approx(FAULT_AT + timeout, abs=2 * loop.dt)
     assert t == pytest.approx(t_stop + TIMEOUT, abs=loop.dt / 2)
     assert why.startswith("stopped safely and not resumed within ~stop_timeout (2 s): stale")
+    assert not loop.ctl.latched  # (a stop on feedback clears by itself)
 
 
 class _FailingTSC:
@@ -156,10 +161,6 @@ INJECTIONS: dict[Fault, Callable[[SprayController], None]] = {
 }
 
 
-def test_every_final_fault_is_injected() -> None:
-    assert set(INJECTIONS) == FINAL_FAULTS
-
-
 @pytest.mark.parametrize("fault", list(INJECTIONS), ids=lambda f: f.value)
 def test_a_final_stop_ends_the_run_at_rest_and_would_never_resume(
     short_row: Row, fault: Fault
@@ -170,6 +171,7 @@ def test_a_final_stop_ends_the_run_at_rest_and_would_never_resume(
     t, why = ended
     cmd = loop.commands[-1]
     assert (cmd.status, cmd.fault) == (Status.STOPPED, fault), loop.stops()
+    assert loop.ctl.latched
     assert cmd.v_base == 0.0 and not cmd.qdot.any()
     assert why == f"stopped safely, for good: {cmd.reason}"
     assert t < FAULT_AT + TIMEOUT  # at rest: no time-out to wait for
@@ -178,4 +180,5 @@ def test_a_final_stop_ends_the_run_at_rest_and_would_never_resume(
     loop.commands.clear()
     loop.run(t + 2.0 * TIMEOUT)
     assert {c.status for c in loop.commands} == {Status.STOPPED}, loop.stops()
-    assert watch.update(loop.commands[-1], now=t + 2.0 * TIMEOUT) is not None
+    assert loop.ctl.latched
+    assert watch.update(loop.commands[-1], now=t + 2.0 * TIMEOUT, latched=True) is not None

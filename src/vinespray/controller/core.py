@@ -155,6 +155,13 @@ class SprayController:
         v_Sz]``, a copy), or None before the first plan."""
         return None if self._plan_x is None else self._plan_x.copy()
 
+    @property
+    def latched(self) -> bool:
+        """Whether the controller holds a stop that only :meth:`resume` clears (a failed MPC or
+        task-space QP, a non-finite command, :meth:`request_stop`); a stop on bad feedback or a
+        joint limit is not latched: it clears by itself once the feedback is good again."""
+        return self._latched is not None
+
     def request_stop(self, reason: str = "stop requested") -> None:
         """Stop safely and stay stopped until :meth:`resume` is called."""
         self._latch(Problem(Fault.STOP_REQUESTED, reason))

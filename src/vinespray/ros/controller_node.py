@@ -259,7 +259,7 @@ class ControllerNode:
             if self.settings.exit_when_done:
                 rospy.signal_shutdown("row finished")
         elif self.settings.exit_when_done and self.exit_code == 0:
-            why = self.stops.update(cmd, now=now, held=self._held)
+            why = self.stops.update(cmd, now=now, latched=self.ctl.latched, held=self._held)
             if why is not None:
                 self.exit_code = EXIT_STOPPED
                 rospy.logerr(f"exiting with code {EXIT_STOPPED} (~exit_when_done): {why}")

@@ -4,8 +4,9 @@ Without an end, a run that stops safely would hold the robot for ever and ``vine
 launch`` never return. :class:`StopWatch` watches the controller's commands and says when the
 node should exit with :data:`EXIT_STOPPED`, once the robot is at rest (status ``stopped``):
 
-- at once for a *final* stop, one the controller latches (:data:`FINAL_FAULTS`: it never clears
-  by itself, only an explicit resume does): the MPC failed too often in a row or its plan ran out,
+- at once for a *final* stop, one the controller latches
+  (:attr:`vinespray.controller.SprayController.latched`: it never clears by itself, only an
+  explicit resume does): the MPC failed too often in a row or its plan ran out,
   the task-space QP failed, a computed command was not finite, or the node itself stopped the
   controller (ROS time went backwards, a controller step raised);
 - after ``timeout`` [s] of controller time since the stop began for a *resumable* one (stale,
@@ -25,12 +26,6 @@ from vinespray.controller.types import Fault
 #: exit code of a controller node that ended on a safe stop (2 is bad input)
 EXIT_STOPPED = 3
 
-#: the faults the controller latches (``SprayController._latch``): a stop that only an explicit
-#: resume clears. (``STOP_REQUESTED`` is also the operator's ``~stop``, which the node tells apart.)
-FINAL_FAULTS = frozenset(
-    {Fault.MPC_FAILED, Fault.TSC_FAILED, Fault.NONFINITE_COMMAND, Fault.STOP_REQUESTED}
-)
-
 _STOPS = (Status.STOPPING, Status.STOPPED)
 
 
@@ -45,9 +40,11 @@ class StopWatch:
         self.timeout = timeout
         self._since: float | None = None  # [s] controller time the current stop began
 
-    def update(self, cmd: Command, *, now: float, held: bool = False) -> str | None:
+    def update(self, cmd: Command, *, now: float, latched: bool, held: bool = False) -> str | None:
         """The one-line reason to exit after ``cmd``, the command of controller time ``now``
-        [s], or None to go on; ``held``: an operator's ``~stop`` holds the controller."""
+        [s], or None to go on. ``latched``: the controller holds a stop that only a resume
+        clears (:attr:`~vinespray.controller.SprayController.latched`); ``held``: that stop is
+        an operator's ``~stop``, which holds until ``~resume``."""
         waiting = cmd.fault is Fault.NO_FEEDBACK  # not started yet: the robot may come up late
         if cmd.status not in _STOPS or waiting or held:
             self._since = None
@@ -56,7 +53,7 @@ class StopWatch:
             self._since = now
         if cmd.status is not Status.STOPPED:
             return None  # still ramping down: exit at rest
-        if cmd.fault in FINAL_FAULTS:
+        if latched:
             return f"stopped safely, for good: {cmd.reason}"
         lasted = now - self._since
         if lasted >= self.timeout - 1e-9:  # (times summed from control periods)
