@@ -304,3 +304,54 @@ def test_the_launch_checks_the_robot_nodes_own_rule_on_what_the_file_gives_them(
     else:
         assert code == 2 and errors == [f"vinespray-ros: error: {line}"]
         assert fake_roslaunch.started == []
+
+
+@pytest.mark.parametrize(
+    ("given", "line"),
+    [
+        (
+            ["plant:=wheels"],
+            "sim.launch: the robot node's parameter ~plant = 'wheels': expected one of '',"
+            " 'kinematic', 'physics' (set by plant:=wheels)",
+        ),
+        (
+            ["real_time_factor:=fast"],
+            "sim.launch: the robot node's parameter ~real_time_factor = 'fast': expected a number"
+            " (set by real_time_factor:=fast)",
+        ),
+        (
+            ["exit_when_done:=maybe"],
+            "sim.launch: the controller node's parameter ~exit_when_done = 'maybe': expected true"
+            " or false (set by exit_when_done:=maybe)",
+        ),
+    ],
+)
+def test_a_bad_node_setting_is_refused_before_anything_starts(
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    given: list[str],
+    line: str,
+) -> None:
+    """Each node's settings are built from what the launch file gives it (typed as roslaunch
+    types them): a robot node that died of a bad one would leave the controller waiting for its
+    first state for ever, the launch hanging."""
+    pytest.importorskip("roslaunch.loader", reason="ROS 1's roslaunch types the parameters")
+
+    def started(*args: object) -> int:
+        raise AssertionError("roslaunch started")
+
+    monkeypatch.setattr(cli, "_run_roslaunch", started)
+    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    code = cli.main(["launch", "sim.launch", f"row:={SHORT_ROW}", *given])
+    assert code == 2
+    assert capsys.readouterr().err.splitlines() == [f"vinespray-ros: error: {line}"]
+
+
+def test_good_node_settings_reach_roslaunch(monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("roslaunch.loader", reason="ROS 1's roslaunch types the parameters")
+    started: list[list[str]] = []
+    monkeypatch.setattr(cli, "_run_roslaunch", lambda file, argv: started.append(argv) or 0)
+    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    given = ["plant:=physics", "real_time_factor:=2", "exit_when_done:=true", "bag:=false"]
+    assert cli.main(["launch", "sim.launch", f"row:={SHORT_ROW}", *given]) == 0
+    assert started == [[f"row:={SHORT_ROW}", *given]]

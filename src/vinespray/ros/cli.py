@@ -159,6 +159,7 @@ def _parse_launch(args: Sequence[str]) -> tuple[LaunchFile, dict[str, str]]:
             raise VinesprayError(f"{path.name} needs {spec.name}:=... ({spec.doc})")
     _check_lockstep(file, values)
     _check_real_time_factor(file, values)
+    _check_node_settings(file, values)
     return file, values
 
 
@@ -219,6 +220,12 @@ def _started(node: LaunchNode, file: LaunchFile, values: dict[str, str]) -> bool
     return _launch_bool(when) is not False and _launch_bool(unless) is not True
 
 
+def _setting_arg(node: LaunchNode, field: str) -> str | None:
+    """The launch argument that alone sets ``node``'s ``~field``, if one does."""
+    found = _ARG.fullmatch(node.params.get(field, "").strip())
+    return found[1] if found else None
+
+
 @dataclasses.dataclass(frozen=True)
 class _ArgNaming:
     """A robot node's settings named, in an error, by the launch arguments that set them
@@ -234,9 +241,7 @@ class _ArgNaming:
         return f" in {self.file.path.name}"
 
     def _arg(self, field: str) -> str | None:
-        """The argument that alone sets the node's ``~field``, if one does."""
-        found = _ARG.fullmatch(self.node.params.get(field, "").strip())
-        return found[1] if found else None
+        return _setting_arg(self.node, field)
 
     def name(self, field: str) -> str:
         return self._arg(field) or f"~{field}"
@@ -282,6 +287,37 @@ def _check_real_time_factor(file: LaunchFile, values: dict[str, str]) -> None:
             ),
             naming=_ArgNaming(file, values, node, defaults),
         )
+
+
+def _check_node_settings(file: LaunchFile, values: dict[str, str]) -> None:
+    """Each vinespray node the launch starts gets its settings built from the parameters the
+    launch file gives it (``$(arg ...)`` substituted and typed as roslaunch does), so that a bad
+    one (``plant:=wheels``) fails before anything starts, naming the launch argument: a robot
+    node that died of it would leave the controller waiting for its first state for ever."""
+    try:
+        from roslaunch.loader import convert_value
+    except ImportError:
+        return  # no ROS here: the launch itself says so
+    from vinespray.ros.settings import ControllerNodeSettings, SimNodeSettings, from_params
+
+    kinds: dict[str, type[Any]] = {"sim": SimNodeSettings, "controller": ControllerNodeSettings}
+    for node in file.nodes:
+        if node.kind not in kinds or not _started(node, file, values):
+            continue
+        texts = {field: _substituted(text, file, values) for field, text in node.params.items()}
+        if None in texts.values():
+            continue  # a substitution only roslaunch can make: the node checks its settings
+        params = {field: convert_value(text, "auto") for field, text in texts.items() if text}
+        try:
+            from_params(kinds[node.kind], params)
+        except VinesprayError as exc:
+            set_by = [
+                _shown(arg, values.get(arg, texts[field] or ""), values)
+                for field in node.params
+                if (arg := _setting_arg(node, field)) is not None and f"~{field} " in f"{exc} "
+            ]
+            by = f" (set by {', '.join(set_by)})" if set_by else ""
+            raise VinesprayError(f"{file.path.name}: the {node.name} node's {exc}{by}") from None
 
 
 def check_launch_inputs(values: dict[str, str]) -> None:

@@ -88,9 +88,10 @@ def require_lockstep_when_fastest(
     )
 
 
-def _require_rate(name: str, value: float, *, allow_zero: bool) -> None:
+def _require_rate(name: str, value: float, *, allow_zero: bool, zero: str = "off") -> None:
+    """``value`` finite and > 0, or 0 too when ``allow_zero`` (what 0 means: ``zero``)."""
     ok = math.isfinite(value) and (value > 0 or (allow_zero and value == 0))
-    require(ok, name, value, "must be >= 0 (0 = off)" if allow_zero else "must be > 0")
+    require(ok, name, value, f"must be >= 0 (0 = {zero})" if allow_zero else "must be > 0")
 
 
 def _require_preset(preset: str) -> None:
@@ -165,14 +166,16 @@ class SimNodeSettings:
         require(bool(self.row), "row", self.row, "a row file is required (~row)")
         _require_preset(self.preset)
         _require_joints(self.joints)
-        _require_rate("rate", self.rate, allow_zero=True)
-        _require_rate("real_time_factor", self.real_time_factor, allow_zero=True)
+        _require_rate("rate", self.rate, allow_zero=True, zero="the control rate")
+        _require_rate("real_time_factor", self.real_time_factor, allow_zero=True, zero="fastest")
         require_lockstep_when_fastest(
             real_time_factor=self.real_time_factor,
             lockstep=self.lockstep,
             naming=ParamNaming(self),
         )
         _require_rate("lockstep_timeout", self.lockstep_timeout, allow_zero=False)
-        _require_rate("wait_for_controller", self.wait_for_controller, allow_zero=True)
+        _require_rate(
+            "wait_for_controller", self.wait_for_controller, allow_zero=True, zero="no wait"
+        )
         _require_rate("command_timeout", self.command_timeout, allow_zero=False)
-        _require_rate("max_duration", self.max_duration, allow_zero=True)
+        _require_rate("max_duration", self.max_duration, allow_zero=True, zero="never")
