@@ -25,6 +25,7 @@ class _FakeParent:
 
     started: ClassVar[list[tuple[str, list[str]]]] = []
     code: ClassVar[int] = 0
+    robot_code: ClassVar[int | None] = None  # sim.launch's robot node fails with this first
 
     def __init__(self, uuid: str, files: list[tuple[str, list[str]]], **kw: Any) -> None:
         self.files, self.listeners = files, kw["process_listeners"]
@@ -35,6 +36,10 @@ class _FakeParent:
         node = "controller" if "sim.launch" in self.files[0][0] else "spray_controller"
         for listener in self.listeners:
             listener.process_died("sim_robot-1", 0)  # not a controller: the launch goes on
+            if _FakeParent.robot_code is not None:
+                listener.process_died("robot-1", _FakeParent.robot_code)
+                if _FakeParent.robot_code != 0:
+                    continue  # the controller would wait for its state for ever
             listener.process_died(f"{node}-2", _FakeParent.code)
 
     def spin_once(self) -> None:
@@ -61,7 +66,7 @@ def fake_roslaunch(monkeypatch: pytest.MonkeyPatch) -> type[_FakeParent]:
     monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
     for var in ("ROS_PACKAGE_PATH", "VINESPRAY_PYTHON"):
         monkeypatch.setenv(var, "")
-    _FakeParent.started, _FakeParent.code = [], 0
+    _FakeParent.started, _FakeParent.code, _FakeParent.robot_code = [], 0, None
     return _FakeParent
 
 
@@ -355,3 +360,18 @@ def test_good_node_settings_reach_roslaunch(monkeypatch: pytest.MonkeyPatch) -> 
     given = ["plant:=physics", "real_time_factor:=2", "exit_when_done:=true", "bag:=false"]
     assert cli.main(["launch", "sim.launch", f"row:={SHORT_ROW}", *given]) == 0
     assert started == [[f"row:={SHORT_ROW}", *given]]
+
+
+def test_a_simulated_robot_that_dies_ends_the_launch(
+    fake_roslaunch: type[_FakeParent], capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The controller would wait for the robot's first state for ever: the launch ends with
+    exit 1 and a line naming the robot node and its code."""
+    fake_roslaunch.robot_code = 1
+    assert cli.launch(["sim.launch", f"row:={SHORT_ROW}"]) == cli.EXIT_ROBOT_DIED == 1
+    assert capsys.readouterr().err.splitlines() == [
+        "vinespray-ros: the simulated robot (robot) died with code 1 before the controller ended"
+        " (its output above says why); the launch is shut down"
+    ]
+    fake_roslaunch.robot_code = 0  # a robot that ends cleanly (its ~max_duration): goes on
+    assert cli.launch(["sim.launch", f"row:={SHORT_ROW}"]) == 0

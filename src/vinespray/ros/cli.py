@@ -350,10 +350,15 @@ def launch(args: Sequence[str]) -> int:
     return _run_roslaunch(file, [f"{k}:={v}" for k, v in values.items()])
 
 
+#: exit code of a launch whose simulated robot node failed before the controller ended
+EXIT_ROBOT_DIED = 1
+
+
 def _run_roslaunch(file: LaunchFile, argv: list[str]) -> int:
-    """roslaunch's own parent process (its Python API), ended when a controller node exits:
-    none of the nodes is ``required`` (whose exit roslaunch reports as a "REQUIRED process has
-    died!" failure banner even when it finished cleanly)."""
+    """roslaunch's own parent process (its Python API), ended when a controller node exits, or
+    when a simulated robot node fails before it (:data:`EXIT_ROBOT_DIED`): none of the nodes is
+    ``required`` (whose exit roslaunch reports as a "REQUIRED process has died!" failure banner
+    even when it finished cleanly)."""
     try:
         import roslaunch
         import roslaunch.core
@@ -366,12 +371,17 @@ def _run_roslaunch(file: LaunchFile, argv: list[str]) -> int:
         ) from None
 
     path, controllers = file.path, file.controllers
+    robots = tuple(n.name for n in file.nodes if n.kind == "sim")
     ended: list[int] = []
+    died: list[tuple[str, int]] = []  # a simulated robot that failed: (node, exit code)
 
     class _Listener(roslaunch.pmon.ProcessListener):
         def process_died(self, process_name: str, exit_code: int | None) -> None:
-            if process_name.rsplit("-", 1)[0] in controllers:
-                ended.append(0 if exit_code is None else int(exit_code))
+            node, code = process_name.rsplit("-", 1)[0], 0 if exit_code is None else int(exit_code)
+            if node in controllers:
+                ended.append(code)
+            elif node in robots and code != 0:
+                died.append((node, code))
 
     try:
         uuid = roslaunch.rlutil.get_or_generate_uuid(None, False)
@@ -383,11 +393,18 @@ def _run_roslaunch(file: LaunchFile, argv: list[str]) -> int:
     except roslaunch.core.RLException as exc:  # a broken launch file, a master it cannot reach
         raise VinesprayError(f"roslaunch {path.name}: {exc}") from None
     try:
-        while not ended and not parent.runner.pm.is_shutdown:
+        while not ended and not died and not parent.runner.pm.is_shutdown:
             parent.spin_once()
             time.sleep(0.05)
     finally:
         parent.shutdown()
+    if died and not ended:  # the controller would wait for the robot's state for ever
+        node, code = died[0]
+        sys.stderr.write(
+            f"vinespray-ros: the simulated robot ({node}) died with code {code} before the"
+            " controller ended (its output above says why); the launch is shut down\n"
+        )
+        return EXIT_ROBOT_DIED
     if ended:
         from vinespray.ros.stops import EXIT_STOPPED
 
