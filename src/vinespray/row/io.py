@@ -6,7 +6,7 @@ YAML, version 1 (heights [m] above the ground, ``x`` [m] along the row)::
     name: demo-row              # optional, free text
     canopy_y: 0.86              # optional [m]: the canopy's distance from the vehicle's path
     segments:                   # required, at least one, in order along the row
-      - x:     [0.0, 0.6, 1.2]  # strictly increasing, >= 0, at least 2 points
+      - x:     [0.0, 0.6, 1.2]  # strictly increasing, >= 0, <= 10 000, at least 2 points
         lower: [0.5, 0.45, 0.5] # lower foliage boundary, >= 0
         upper: [1.2, 1.45, 1.3] # upper foliage boundary, > lower at every point
 

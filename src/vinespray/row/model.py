@@ -76,6 +76,9 @@ class Segment:
     __hash__ = None  # type: ignore[assignment]
 
 
+X_MAX = 10_000.0  # [m] the farthest point along the row a row file may name (longer: another unit)
+
+
 def point_problem(
     x: FloatArray, lower: FloatArray, upper: FloatArray
 ) -> tuple[str, int, str] | None:
@@ -92,6 +95,8 @@ def point_problem(
         xj, lo, up = float(x[j]), float(lower[j]), float(upper[j])
         if xj < 0.0:
             return "x", j, f"{xj}: must be >= 0"
+        if xj > X_MAX:
+            return "x", j, f"{xj}: must be <= {X_MAX:g} m (a row is in metres along it)"
         if j and xj <= x[j - 1]:
             return "x", j, f"{xj}: must be greater than x[{j - 1}] = {float(x[j - 1])}"
         if lo < 0.0:

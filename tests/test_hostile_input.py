@@ -1,0 +1,49 @@
+"""A hostile new user's inputs at the boundaries: every one gets one line naming the field and
+the value, exit 2, no traceback; nothing half-written, nothing the user did not ask to replace
+removed, no failed run reported as a success. (Each test is a finding of that trial.)"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from vinespray.cli import main
+
+DATA = Path(__file__).resolve().with_name("data")
+
+
+def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """``vinespray ARGS`` in this process: exit code, stdout, stderr."""
+    code = main([str(a) for a in args])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def one_error(err: str) -> str:
+    """The single ``vinespray: error:`` line of ``err`` (asserting there is nothing else)."""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith("vinespray: error: "), err
+    return lines[0]
+
+
+# ----------------------------------------------------------------------------------- rows
+
+
+@pytest.mark.parametrize("x_end", ["1e300", "1000000"])
+def test_a_row_far_longer_than_a_row_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], x_end: str
+) -> None:
+    """x = 1e300 passed validation and crashed `run` (numpy: maximum allowed size exceeded);
+    x = 1e6 (a 1000 km row) passed and simulated for ever."""
+    path = tmp_path / "far.yaml"
+    path.write_text(f"segments:\n  - x: [0, {x_end}]\n    lower: [0.5, 0.5]\n    upper: [1, 1]\n")
+    code, _, err = run_cli(["validate", path], capsys)
+    line = one_error(err)
+    assert code == 2
+    assert f"segments[0].x[1] = {float(x_end)}: must be <= 10000 m" in line
+    csv = tmp_path / "far.csv"
+    csv.write_text(f"segment,x,lower,upper\n0,0,0.5,1\n0,{x_end},0.5,1\n")
+    code, _, err = run_cli(["validate", csv], capsys)
+    assert code == 2 and "line 3: segments[0].x[1]" in one_error(err)
