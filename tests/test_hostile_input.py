@@ -47,3 +47,52 @@ def test_a_row_far_longer_than_a_row_is_refused(
     csv.write_text(f"segment,x,lower,upper\n0,0,0.5,1\n0,{x_end},0.5,1\n")
     code, _, err = run_cli(["validate", csv], capsys)
     assert code == 2 and "line 3: segments[0].x[1]" in one_error(err)
+
+
+# -------------------------------------------------------------------------- where outputs go
+
+
+def _fake_output(folder: Path, marker: str) -> Path:
+    """A folder that holds another command's output (its marker file) and a file of the user."""
+    folder.mkdir()
+    (folder / marker).write_text("{}")
+    (folder / "mine.txt").write_text("the user's")
+    return folder
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["run", DATA / "short_row.yaml", "--plant", "kinematic", "--no-paper", "-q"],
+        ["report", DATA / "short_row.yaml", "-q"],  # (--out is checked before the log)
+        ["scan", DATA / "short_row.yaml", "-q"],
+        ["detect", DATA / "short_row.yaml"],  # (a row is no cloud: --out is checked first)
+        ["mission", DATA / "block_tiny" / "block.yaml", "--workers", "1", "-q"],
+        ["tune", DATA / "short_row.yaml", "--trials", "1", "--workers", "1", "-q"],
+        ["figure5"],
+    ],
+    ids=lambda c: str(c[0]),
+)
+def test_an_output_that_cannot_be_written_is_one_line_at_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], command: list[object]
+) -> None:
+    """--out under a file (or in /proc, or without permission) was an internal error:
+    FileExistsError, NotADirectoryError, FileNotFoundError '/proc/.x.p6vu2633.tmp' (for a run
+    after the whole simulation; for detect after the row file was already written)."""
+    (tmp_path / "afile").write_text("x")
+    name = "row.yaml" if command[0] == "detect" else "out"
+    code, _, err = run_cli([*command, "--out", tmp_path / "afile" / name], capsys)
+    line = one_error(err)
+    assert code == 2
+    assert "cannot write" in line and "afile" in line
+
+
+def test_detect_writes_nothing_when_its_figure_cannot_be_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (tmp_path / "afile").write_text("x")
+    out = tmp_path / "row.yaml"
+    args = ["detect", DATA / "short_row.yaml", "--out", out]
+    code, _, err = run_cli([*args, "--figure", tmp_path / "afile" / "f.png"], capsys)
+    assert code == 2 and "cannot write" in one_error(err)
+    assert not out.exists()

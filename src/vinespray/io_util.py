@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import logging
 import os
@@ -12,7 +13,49 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
+from vinespray.errors import VinesprayError
+
 log = logging.getLogger(__name__)
+
+#: errors of writing a file's contents that are the disk's, not the program's
+_DISK_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EIO, errno.EROFS})
+
+
+class OutputError(VinesprayError):
+    """An output cannot be written where it was asked for (the path and the system's reason)."""
+
+
+def _cannot_write(path: str | os.PathLike[str], exc: OSError) -> OutputError:
+    return OutputError(f"{path}: cannot write: {exc.strerror or exc}")
+
+
+def make_dirs(path: str | os.PathLike[str]) -> None:
+    """Make the folder ``path`` and its parents (``mkdir -p``); one line naming it when that
+    fails (a file in the way, no permission, a read-only or special file system)."""
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(f"{path}: cannot make the folder: a file is in the way") from None
+    except OSError as exc:
+        raise _cannot_write(path, exc) from None
+
+
+def check_writable(path: str | os.PathLike[str]) -> None:
+    """Raise :class:`OutputError` unless a file or folder can be made at ``path``: the nearest
+    existing folder above it takes a new file (one is made and removed). Checked before long
+    work, so that an output that cannot be written fails at once, not after it."""
+    target = Path(os.path.abspath(path))
+    folder = target.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise OutputError(f"{path}: cannot write: {folder} is a file, not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".vinespray-probe.", dir=folder)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write in {folder}: {exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(probe)
 
 
 def _umask() -> int:
@@ -55,9 +98,8 @@ def check_replaceable(path: str | os.PathLike[str], *, kind: str) -> None:
     """Raise ``VinesprayError`` unless ``path`` is absent, empty, or an output folder of the same
     ``kind`` (checked before a long run, so that ``--out`` fails at once): another command's
     output is never replaced."""
-    from vinespray.errors import VinesprayError
-
     target = Path(path)
+    check_writable(target)
     if not target.exists():
         return
     if not target.is_dir():
@@ -91,11 +133,15 @@ def _written_before(target: Path) -> set[str]:
 def atomic_write(path: str | os.PathLike[str], *, mode: str = "w") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path``; on success rename it onto ``path``.
 
-    On an exception the temporary file is removed and ``path`` is left as it was.
+    On an exception the temporary file is removed and ``path`` is left as it was. A folder or
+    file that cannot be made, or a full disk, raises :class:`OutputError` naming ``path``.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    make_dirs(target.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    except OSError as exc:
+        raise _cannot_write(target, exc) from None
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a normal file follows the umask
     try:
         with os.fdopen(fd, mode) as fh:
@@ -103,6 +149,12 @@ def atomic_write(path: str | os.PathLike[str], *, mode: str = "w") -> Iterator[I
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, target)
+    except OSError as exc:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        if exc.errno in _DISK_ERRNOS or exc.filename in (tmp, str(target)):
+            raise _cannot_write(target, exc) from None
+        raise
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -122,8 +174,11 @@ def atomic_directory(path: str | os.PathLike[str], *, kind: str) -> Iterator[Pat
     """
     target = Path(path)
     check_replaceable(target, kind=kind)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    make_dirs(target.parent)
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
+    except OSError as exc:
+        raise _cannot_write(target, exc) from None
     os.chmod(tmp, 0o777 & ~_umask())
     try:
         yield tmp

@@ -29,7 +29,7 @@ import numpy as np
 from vinespray import __version__
 from vinespray.config import RunConfig
 from vinespray.errors import VinesprayError, one_line
-from vinespray.io_util import atomic_write
+from vinespray.io_util import atomic_write, check_writable, make_dirs
 from vinespray.mission.block import Block
 from vinespray.mission.executors import Executor, SerialExecutor
 from vinespray.mission.plan import Leg, Pass, place_refills, plan, route, totals
@@ -160,6 +160,7 @@ class PassStore:
 def prepare_out(out: Path, *, resume: bool) -> PassStore:
     """Check ``out`` and return its store: it must be absent, empty or a mission's directory;
     ``resume`` keeps its finished passes, otherwise they are removed (only those)."""
+    check_writable(out)
     store = PassStore(out)
     is_mission = store.dir.is_dir() or (out / MISSION_JSON).is_file()
     if out.exists():
@@ -174,7 +175,7 @@ def prepare_out(out: Path, *, resume: bool) -> PassStore:
         log.warning("%s: no mission to resume; starting one", out)
     if not resume:
         store.clear()
-    store.dir.mkdir(parents=True, exist_ok=True)
+    make_dirs(store.dir)
     return store
 
 

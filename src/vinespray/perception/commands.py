@@ -101,7 +101,7 @@ def _canopy_csv(detection: Any) -> str:
 
 
 def cmd_detect(args: argparse.Namespace) -> int:
-    from vinespray.io_util import atomic_write
+    from vinespray.io_util import atomic_write, check_writable
     from vinespray.perception.cloud import read_cloud
     from vinespray.perception.detect import detect_row
     from vinespray.row.io import save_row
@@ -112,6 +112,9 @@ def cmd_detect(args: argparse.Namespace) -> int:
     for flag, given in (("--out", out), ("--figure", args.figure)):
         if given and Path(given).is_dir():
             raise VinesprayError(f"{flag} {given}: is a folder, expected a file name")
+    for given in (out, args.figure):  # before anything is written: all of them or none
+        if given:
+            check_writable(given)
     points = read_cloud(args.scan, transform=args.transform)
     name = args.name or Path(args.scan).stem
     detection = detect_row(points, min_gap=args.min_gap, name=name)
