@@ -96,3 +96,5 @@ def test_detect_writes_nothing_when_its_figure_cannot_be_written(
     code, _, err = run_cli([*args, "--figure", tmp_path / "afile" / "f.png"], capsys)
     assert code == 2 and "cannot write" in one_error(err)
     assert not out.exists()
+    code, _, err = run_cli([*args, "--figure", tmp_path / "side.jpg"], capsys)
+    assert code == 2 and "--figure" in one_error(err) and ".png" in err  # (PNG bytes in a .jpg)

@@ -112,6 +112,8 @@ def cmd_detect(args: argparse.Namespace) -> int:
     for flag, given in (("--out", out), ("--figure", args.figure)):
         if given and Path(given).is_dir():
             raise VinesprayError(f"{flag} {given}: is a folder, expected a file name")
+    if args.figure and Path(args.figure).suffix.lower() != ".png":
+        raise VinesprayError(f"--figure {args.figure}: expected a .png file name (it is a PNG)")
     for given in (out, args.figure):  # before anything is written: all of them or none
         if given:
             check_writable(given)
