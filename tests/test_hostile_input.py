@@ -98,3 +98,18 @@ def test_detect_writes_nothing_when_its_figure_cannot_be_written(
     assert not out.exists()
     code, _, err = run_cli([*args, "--figure", tmp_path / "side.jpg"], capsys)
     assert code == 2 and "--figure" in one_error(err) and ".png" in err  # (PNG bytes in a .jpg)
+
+
+def test_tune_refuses_another_commands_output_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """tune --out RUN_FOLDER wrote study.db, tune.md, trials.csv, ... among a run's files."""
+    run_dir = _fake_output(tmp_path / "run", "metrics.json")
+    args = ["tune", DATA / "short_row.yaml", "--trials", "1", "--workers", "1", "-q"]
+    code, _, err = run_cli([*args, "--out", run_dir], capsys)
+    assert code == 2 and "holds the output of 'vinespray run'" in one_error(err)
+    assert sorted(p.name for p in run_dir.iterdir()) == ["metrics.json", "mine.txt"]
+    # and a study's folder is one that run, scan, ... refuse in turn
+    study = _fake_output(tmp_path / "study", "study.db")
+    code, _, err = run_cli(["report", DATA, "--out", study, "-q"], capsys)
+    assert code == 2 and "holds the output of 'vinespray tune'" in one_error(err)

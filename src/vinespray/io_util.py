@@ -75,6 +75,8 @@ OUTPUT_MARKERS = {
     "scan.json": "scan",
     "figure5.png": "figure5",
     "mission.json": "mission",
+    "study.db": "tune",  # (a study cut off before its first tune.json is still one)
+    "tune.json": "tune",
 }
 
 

@@ -32,7 +32,7 @@ from typing import Any
 
 from vinespray.config import RunConfig, config_to_yaml
 from vinespray.errors import VinesprayError
-from vinespray.io_util import atomic_write, make_dirs
+from vinespray.io_util import atomic_write, check_replaceable, make_dirs
 from vinespray.mission.executors import Executor, SerialExecutor
 from vinespray.mission.mission import PassTask, execute, pass_key
 from vinespray.row.model import Row
@@ -233,6 +233,7 @@ def run_tune(
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise TuneError(f"--out {out}: is a file, expected a folder")
+    check_replaceable(out, kind="tune")  # a study's folder, or a new one: no other output
     make_dirs(out)
     executor = executor or SerialExecutor()
     base = config or RunConfig()
