@@ -113,3 +113,135 @@ def test_tune_refuses_another_commands_output_folder(
     study = _fake_output(tmp_path / "study", "study.db")
     code, _, err = run_cli(["report", DATA, "--out", study, "-q"], capsys)
     assert code == 2 and "holds the output of 'vinespray tune'" in one_error(err)
+
+
+# ------------------------------------------------------------------------- run logs (report)
+
+
+@pytest.fixture(scope="module")
+def log_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small, made-up run log of the short row (ten steps, finished at the last)."""
+    import numpy as np
+
+    from vinespray.assembly import build_run
+    from vinespray.config import RunConfig
+    from vinespray.controller import Status
+    from vinespray.row.io import load_row
+    from vinespray.runlog import COLUMNS, Event, RunLog, write_log
+
+    row, config = load_row(DATA / "short_row.yaml"), RunConfig()
+    k = 10
+    columns = {n: np.zeros(k) if w == 1 else np.zeros((k, w)) for n, w in COLUMNS.items()}
+    columns["t"] = columns["tau"] = 0.01 * np.arange(k)
+    columns["status"][-1] = Status.FINISHED.code
+    events = [Event(0.0, Status.RUNNING, None, ""), Event(0.09, Status.FINISHED, None, "")]
+    log = RunLog(
+        config=config,
+        row=row,
+        reference=build_run(config, row).reference,
+        columns=columns,
+        events=events,
+        wall_time_s=0.5,
+        finished=True,
+    )
+    out = tmp_path_factory.mktemp("log") / "log"
+    write_log(log, out)
+    return out
+
+
+def _edit_json(key: str, value: object) -> object:
+    def edit(folder: Path) -> None:
+        import json
+
+        meta = json.loads((folder / "log.json").read_text())
+        if key.startswith("events[0]."):
+            meta["events"][0][key.split(".")[1]] = value
+        else:
+            meta[key] = value
+        (folder / "log.json").write_text(json.dumps(meta))
+
+    return edit
+
+
+def _edit_csv(change: object) -> object:
+    def edit(folder: Path) -> None:
+        path = folder / "trajectory.csv"
+        lines = path.read_text().splitlines()
+        path.write_bytes(change(lines))  # type: ignore[operator]
+
+    return edit
+
+
+def _cell(lines: list[str], line: int, column: str, value: str) -> bytes:
+    """``lines`` with the cell of ``column`` on file line ``line`` (1 = header) set to ``value``."""
+    i = lines[0].split(",").index(column)
+    cells = lines[line - 1].split(",")
+    cells[i] = value
+    lines[line - 1] = ",".join(cells)
+    return ("\n".join(lines) + "\n").encode()
+
+
+BAD_LOGS = {
+    "finished as a string": (_edit_json("finished", "false"), "finished = 'false': expected true"),
+    "finished, trajectory cut": (
+        _edit_csv(lambda ls: ("\n".join(ls[:6]) + "\n").encode()),
+        "finished = true, but the last step of trajectory.csv (t = 0.04 s) is running",
+    ),
+    "line cut short": (
+        _edit_csv(lambda ls: ("\n".join(ls)[: -len(ls[-1]) // 2]).encode()),
+        "line 11: has ",
+    ),
+    "header only": (_edit_csv(lambda ls: (ls[0] + "\n").encode()), "no steps after the header"),
+    "empty": (_edit_csv(lambda ls: b""), "trajectory.csv: empty"),
+    "binary": (_edit_csv(lambda ls: b"\x8e\xff\x00" * 50), "byte 0: not UTF-8 text"),
+    "text cell": (
+        _edit_csv(lambda ls: _cell(ls, 5, "q_meas_3", "abc")),
+        "line 5: q_meas_3 = 'abc': expected a number",
+    ),
+    "NaN status": (_edit_csv(lambda ls: _cell(ls, 3, "status", "nan")), "line 3: status = nan"),
+    "status 99": (
+        _edit_csv(lambda ls: _cell(ls, 3, "status", "99")),
+        "line 3: status = 99.0: expected a status code 0..4",
+    ),
+    "status 1.5": (_edit_csv(lambda ls: _cell(ls, 4, "status", "1.5")), "line 4: status = 1.5"),
+    "NaN time": (_edit_csv(lambda ls: _cell(ls, 2, "t", "nan")), "line 2: t = nan"),
+    "time back": (_edit_csv(lambda ls: _cell(ls, 6, "t", "0")), "line 6: t = 0.0: must be greater"),
+    "pump 0.5": (_edit_csv(lambda ls: _cell(ls, 6, "pump", "0.5")), "line 6: pump = 0.5"),
+    "column twice": (
+        _edit_csv(lambda ls: ("\n".join([ls[0].replace(",tau,", ",t,"), *ls[1:]])).encode()),
+        "line 1: column t appears twice",
+    ),
+    "extra a list": (_edit_json("extra", [1, 2]), "extra = a list of 2 items: expected an object"),
+    "wall time a text": (_edit_json("wall_time_s", "abc"), "wall_time_s = 'abc': expected a num"),
+    "events null": (_edit_json("events", None), "events = None: expected a list"),
+    "event time 'nan'": (_edit_json("events[0].t", "nan"), "events[0].t = 'nan': expected a num"),
+    "event status": (_edit_json("events[0].status", "ok"), "events[0].status = 'ok': expected"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_LOGS))
+def test_a_damaged_run_log_is_one_line_never_a_finished_run(
+    log_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+) -> None:
+    """Each was an internal error (ValueError: cannot convert float NaN to integer, IndexError,
+    UnicodeDecodeError, 'use usecols', ...) or worse, a report of a finished run: finished =
+    "false" read as true, and a trajectory cut at a line end read as finished in 10 s with 27 %
+    coverage, exit 0."""
+    import shutil
+
+    edit, message = BAD_LOGS[case]
+    folder = tmp_path / "log"
+    shutil.copytree(log_dir, folder)
+    edit(folder)  # type: ignore[operator]
+    code, out, err = run_cli(["report", folder, "--out", tmp_path / "report", "-q"], capsys)
+    line = one_error(err)
+    assert code == 2 and out == ""
+    assert message in line
+    assert not (tmp_path / "report").exists()
+
+
+def test_the_made_up_log_itself_reads(log_dir: Path) -> None:
+    from vinespray.runlog import read_log
+
+    run = read_log(log_dir)
+    assert run.finished and run.columns["t"].size == 10

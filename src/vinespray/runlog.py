@@ -349,9 +349,11 @@ def write_log(log: RunLog, out_dir: str | Path) -> list[Path]:
 
 def read_log(log_dir: str | Path) -> RunLog:
     """Read a folder written by :func:`write_log` (a simulated run or the ROS controller's
-    ``~log_dir``)."""
+    ``~log_dir``). Every problem of its files (not JSON, a field of the wrong type, a
+    trajectory cut short, a bad number, a status that is none) is a one-line :class:`LogError`
+    naming the file and the place; a log whose ``finished`` its trajectory does not bear out
+    is refused rather than reported as a finished run."""
     from vinespray.assembly import build_run
-    from vinespray.trajectory_csv import read_trajectory_csv
 
     folder = Path(log_dir)
     meta_path = folder / "log.json"
@@ -362,38 +364,167 @@ def read_log(log_dir: str | Path) -> RunLog:
     for name in ("log.json", "config.yaml", "row.yaml", "trajectory.csv"):
         if not (folder / name).is_file():
             raise LogError(f"{folder}: not a vinespray run log (no {name})")
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-        version = meta["version"]
-        events = [
-            Event(
-                float(e["t"]),
-                Status(e["status"]),
-                Fault(e["fault"]) if e["fault"] else None,
-                str(e["reason"]),
-            )
-            for e in meta["events"]
-        ]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise LogError(f"{meta_path}: not a vinespray run log ({exc})") from None
-    if version != LOG_VERSION:
-        raise LogError(f"{meta_path}: version = {version!r}: expected {LOG_VERSION}")
+    meta = _read_meta(meta_path)
     config = load_config(folder / "config.yaml")
     row = load_row(folder / "row.yaml")
-    flat = read_trajectory_csv(folder / "trajectory.csv")
-    columns = _unflatten(flat, meta_path.with_name("trajectory.csv"))
+    csv_path = folder / "trajectory.csv"
+    columns = _unflatten(_read_trajectory(csv_path), csv_path)
+    _check_columns(columns, csv_path)
+    last = Status.from_code(columns["status"][-1])
+    if meta["finished"] and last is not Status.FINISHED:
+        raise LogError(
+            f"{meta_path}: finished = true, but the last step of {csv_path.name} (t = "
+            f"{columns['t'][-1]:g} s) is {last.value}: the trajectory is cut short, or not "
+            "this run's"
+        )
     parts = build_run(config, row)
     return RunLog(
         config=config,
         row=row,
         reference=parts.reference,
         columns=columns,
-        events=events,
-        wall_time_s=math.nan if meta.get("wall_time_s") is None else float(meta["wall_time_s"]),
-        finished=bool(meta.get("finished", False)),
-        source=str(meta.get("source", "simulation")),
-        extra=dict(meta.get("extra", {})),
+        events=meta["events"],
+        wall_time_s=meta["wall_time_s"],
+        finished=meta["finished"],
+        source=meta["source"],
+        extra=meta["extra"],
     )
+
+
+def _read_meta(path: Path) -> dict[str, Any]:
+    """``log.json``, its fields checked: ``version``, ``finished`` (a JSON true or false),
+    ``source``, ``wall_time_s`` (a number >= 0 or null), ``extra`` (an object) and
+    ``events`` (``t`` [s] finite, a known ``status`` and ``fault``, a ``reason`` text)."""
+    from vinespray.io_util import read_text
+    from vinespray.row.io import finite_number, show
+
+    try:
+        meta = json.loads(read_text(path, what="run log", error=LogError))
+    except ValueError as exc:
+        raise LogError(f"{path}: not a vinespray run log (not JSON: {exc})") from None
+    if not isinstance(meta, dict):
+        raise LogError(f"{path}: not a vinespray run log (expected an object, got {show(meta)})")
+
+    def fail(where: str, value: Any, what: str) -> LogError:
+        return LogError(f"{path}: {where} = {show(value)}: {what}")
+
+    version = meta.get("version")
+    if isinstance(version, bool) or version != LOG_VERSION:
+        raise fail("version", version, f"expected {LOG_VERSION}")
+    finished = meta.get("finished", False)
+    if not isinstance(finished, bool):
+        raise fail("finished", finished, "expected true or false")
+    source = meta.get("source", "simulation")
+    if not isinstance(source, str):
+        raise fail("source", source, "expected a text")
+    wall = meta.get("wall_time_s")
+    wall_s = (
+        math.nan if wall is None else finite_number(wall, f"{path}: wall_time_s", error=LogError)
+    )
+    if wall_s < 0:
+        raise fail("wall_time_s", wall, "must be >= 0 (or null)")
+    extra = meta.get("extra", {})
+    if not isinstance(extra, dict):
+        raise fail("extra", extra, "expected an object")
+    raw_events = meta.get("events")
+    if not isinstance(raw_events, list):
+        raise fail("events", raw_events, "expected a list of status changes")
+    events = []
+    for i, e in enumerate(raw_events):
+        at = f"events[{i}]"
+        if not isinstance(e, dict):
+            raise fail(at, e, "expected an object with t, status, fault, reason")
+        missing = [k for k in ("t", "status", "fault", "reason") if k not in e]
+        if missing:
+            raise LogError(f"{path}: {at}.{missing[0]}: missing")
+        t = finite_number(e["t"], f"{path}: {at}.t", error=LogError)
+        try:
+            status = Status(e["status"])
+        except (ValueError, TypeError):
+            known = ", ".join(s.value for s in Status)
+            raise fail(f"{at}.status", e["status"], f"expected one of {known}") from None
+        try:
+            fault = Fault(e["fault"]) if e["fault"] is not None else None
+        except (ValueError, TypeError):
+            raise fail(f"{at}.fault", e["fault"], "expected null or a known fault") from None
+        if not isinstance(e["reason"], str):
+            raise fail(f"{at}.reason", e["reason"], "expected a text")
+        events.append(Event(t, status, fault, e["reason"]))
+    return {
+        "finished": finished,
+        "source": source,
+        "wall_time_s": wall_s,
+        "extra": extra,
+        "events": events,
+    }
+
+
+def _read_trajectory(path: Path) -> dict[str, FloatArray]:
+    """The flat columns of ``trajectory.csv``; a file that is not such a table (not UTF-8, a
+    line cut short, a cell that is no number, no steps) is one line naming the line."""
+    import warnings
+
+    from vinespray.io_util import read_text
+    from vinespray.trajectory_csv import read_trajectory_csv
+
+    text = read_text(path, what="trajectory", error=LogError)
+    lines = text.splitlines()
+    header = lines[0].split(",") if lines else []
+    if not header or header == [""]:
+        raise LogError(f"{path}: empty (expected a header line and one line per step)")
+    if len(set(header)) != len(header):
+        twice = next(name for name in header if header.count(name) > 1)
+        raise LogError(f"{path}: line 1: column {twice} appears twice")
+    body = [(n, line) for n, line in enumerate(lines[1:], start=2) if line.strip()]
+    if not body:
+        raise LogError(f"{path}: no steps after the header line")
+    for number, line in body:  # (the slow pass only to name what loadtxt would refuse)
+        cells = line.split(",")
+        if len(cells) != len(header):
+            raise LogError(
+                f"{path}: line {number}: has {len(cells)} values, the header has "
+                f"{len(header)} (a trajectory cut short?)"
+            )
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            return read_trajectory_csv(path)
+    except ValueError:
+        pass
+    for number, line in body:
+        for name, cell in zip(header, line.split(","), strict=True):
+            try:
+                float(cell)
+            except ValueError:
+                raise LogError(
+                    f"{path}: line {number}: {name} = {cell.strip()[:30]!r}: expected a number"
+                ) from None
+    raise LogError(f"{path}: not a trajectory table")
+
+
+def _check_columns(columns: dict[str, FloatArray], path: Path) -> None:
+    """The columns every step needs: ``t`` and ``tau`` finite and ``t`` increasing, ``status`` a
+    status code, ``pump`` 0 or 1; one line naming the first line (step) that is not."""
+
+    def fail(k: int, name: str, what: str) -> LogError:
+        return LogError(f"{path}: line {k + 2}: {name} = {float(columns[name][k])!r}: {what}")
+
+    for name in ("t", "tau", "status", "pump"):
+        bad = np.flatnonzero(~np.isfinite(columns[name]))
+        if bad.size:
+            raise fail(int(bad[0]), name, "must be a finite number")
+    t = columns["t"]
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise fail(k, "t", f"must be greater than the step before's {float(t[k - 1])!r} [s]")
+    codes = columns["status"]
+    bad = np.flatnonzero((codes != np.round(codes)) | (codes < 0) | (codes >= len(Status)))
+    if bad.size:
+        raise fail(int(bad[0]), "status", f"expected a status code 0..{len(Status) - 1}")
+    bad = np.flatnonzero((columns["pump"] != 0) & (columns["pump"] != 1))
+    if bad.size:
+        raise fail(int(bad[0]), "pump", "expected 0 or 1")
 
 
 def _unflatten(flat: dict[str, FloatArray], path: Path) -> dict[str, FloatArray]:
