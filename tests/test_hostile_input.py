@@ -245,3 +245,101 @@ def test_the_made_up_log_itself_reads(log_dir: Path) -> None:
 
     run = read_log(log_dir)
     assert run.finished and run.columns["t"].size == 10
+
+
+# ---------------------------------------------------------------------- point clouds, detect
+
+PCD_HEADER = (
+    "# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\n"
+    "WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA {data}\n"
+)
+
+
+def _points(n: int = 200) -> object:
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    return np.column_stack(
+        [rng.uniform(0, 3, n), rng.uniform(0.7, 1.0, n), rng.uniform(0, 1.5, n)]
+    ).astype("f4")
+
+
+def _las_header_only(path: Path) -> None:
+    laspy = pytest.importorskip("laspy")
+    pts = _points()
+    header = laspy.LasHeader(point_format=3, version="1.2")
+    header.scales, header.offsets = [0.001] * 3, [0.0] * 3
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = pts[:, 0], pts[:, 1], pts[:, 2]  # type: ignore[index]
+    las.write(str(path))
+    path.write_bytes(path.read_bytes()[:227])  # the header of 200 points, no points
+
+
+def _write_cloud(path: Path, kind: str) -> None:
+    pts = _points()
+    ascii_points = "".join(f"{a} {b} {c}\n" for a, b, c in pts)  # type: ignore[attr-defined]
+    if kind == "ply list":
+        path.write_text(
+            "ply\nformat ascii 1.0\nelement vertex 2\nproperty list uchar float x\n"
+            "property float y\nproperty float z\nend_header\n2 1 2 3 4\n1 1 2 3\n"
+        )
+    elif kind == "pcd more":
+        path.write_text(PCD_HEADER.format(n=9000, data="ascii") + ascii_points)
+    elif kind == "pcd fewer":
+        path.write_text(PCD_HEADER.format(n=10, data="ascii") + ascii_points)
+    elif kind == "pcd empty":
+        path.write_text("")
+    elif kind == "pcd huge":
+        head = PCD_HEADER.format(n=999_999_999_999, data="binary").encode()
+        path.write_bytes(head + pts.tobytes()[:1000])  # type: ignore[attr-defined]
+    elif kind == "las cut":
+        _las_header_only(path)
+    elif kind == "xyz underscore":
+        path.write_text("1_0 1 1\n" + ascii_points)
+
+
+CLOUDS = {
+    "ply list": ("c.ply", "PLY vertex property x is a list"),
+    "pcd more": ("c.pcd", "the header says POINTS 9000, the file holds 200"),
+    "pcd fewer": ("c.pcd", "the header says POINTS 10, the file holds 200"),
+    "pcd empty": ("c.pcd", "its header lacks or has a bad FIELDS, SIZE"),
+    "pcd huge": ("c.pcd", "more than fits in memory"),
+    "las cut": ("c.las", "the header says 200 points, the file holds 0"),
+    "xyz underscore": ("c.xyz", "line 1: x = '1_0': expected a number"),
+}
+
+
+@pytest.mark.parametrize("kind", list(CLOUDS))
+def test_a_damaged_cloud_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture, kind: str
+) -> None:
+    """A list property x was an internal error; a PCD whose POINTS disagrees with its lines was
+    read as if nothing were wrong; a LAS cut after its header printed laspy's own error line
+    first; an empty PCD gave pydantic's 6-error message with its link, a huge POINTS a bare
+    'MemoryError'; '1_0' read as 10."""
+    name, message = CLOUDS[kind]
+    path = tmp_path / name
+    _write_cloud(path, kind)
+    code, _, err = run_cli(["detect", path, "--out", tmp_path / "row.yaml"], capsys)
+    assert code == 2 and message in one_error(err)
+    assert not (tmp_path / "row.yaml").exists()
+    assert not [r for r in caplog.records if r.name.startswith("laspy")]  # (its own line)
+
+
+@pytest.mark.parametrize(
+    ("translation", "shown"), [("1e308", "1e+308 m"), ("1e5", "1e+05 m"), ("1_0", None)]
+)
+def test_a_transform_that_throws_the_cloud_away_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], translation: str, shown: str | None
+) -> None:
+    """A translation of 1e308 m was an internal error (OverflowError) after numpy's overflow
+    warnings; 1e5 m made a row 100 km down the row frame; '1_0' read as 10."""
+    from vinespray.perception.cloud import write_ply
+
+    write_ply(tmp_path / "c.ply", _points())  # type: ignore[arg-type]
+    (tmp_path / "T.txt").write_text(f"1 0 0 {translation}\n0 1 0 0\n0 0 1 0\n0 0 0 1\n")
+    args = ["detect", tmp_path / "c.ply", "--out", tmp_path / "r.yaml"]
+    code, _, err = run_cli([*args, "--transform", tmp_path / "T.txt"], capsys)
+    line = one_error(err)
+    assert code == 2 and "T.txt: " in line
+    assert (f"puts the cloud up to {shown}" if shown else "4x4 matrix of numbers") in line

@@ -22,9 +22,11 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
+import math
 import os
 import re
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
@@ -46,6 +48,9 @@ TEXT_SUFFIXES = (".xyz", ".txt", ".csv")
 SCAN_CLOUD = "cloud.ply"
 #: [m] a cloud in metres spans less than this; more means millimetres (or another unit)
 MAX_EXTENT_M = 200.0
+#: [m] no point of a cloud in the row frame lies farther from its origin (a row file's x ends
+#: at 10 km, :data:`vinespray.row.model.X_MAX`)
+MAX_ROW_FRAME_M = 10_000.0
 
 
 class CloudError(VinesprayError):
@@ -66,6 +71,18 @@ def _open(path: Path) -> contextlib.AbstractContextManager[IO[bytes]]:
 # ------------------------------------------------------------------------------------- text
 
 _SPLIT = re.compile(r"[\s,]+")
+#: a number as numpy's loadtxt reads one (ASCII digits, no "_" as Python's float allows; NaN
+#: and inf are read, then named by check_points)
+_NUMBER = re.compile(
+    r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)", re.IGNORECASE
+)
+
+
+def _number(cell: str) -> float:
+    """``cell`` as a float; ValueError unless it is a plain decimal number (see _NUMBER)."""
+    if not _NUMBER.fullmatch(cell):
+        raise ValueError(cell)
+    return float(cell)
 
 
 def parse_xyz(text: str, *, source: str = "<text>") -> FloatArray:
@@ -104,13 +121,13 @@ def _parse_xyz_lines(text: str, source: str) -> FloatArray:
         values = []
         for name, cell in zip("xyz", cells[:3], strict=True):
             try:
-                values.append(float(cell))
+                values.append(_number(cell))
             except ValueError:
                 shown = repr(cell[:30])
                 raise CloudError(f"{at}: {name} = {shown}: expected a number") from None
         for cell in cells[3:]:
             try:
-                float(cell)
+                _number(cell)
             except ValueError:
                 raise CloudError(f"{at}: {cell[:30]!r}: expected a number") from None
         rows.append(values)
@@ -142,6 +159,11 @@ def _read_ply(path: Path) -> FloatArray:
     missing = [k for k in "xyz" if k not in names]
     if missing:
         raise CloudError(f"{path}: PLY vertex has no {', '.join(missing)} (has {', '.join(names)})")
+    for prop in vertex.properties:
+        if prop.name in ("x", "y", "z") and isinstance(prop, plyfile.PlyListProperty):
+            raise CloudError(
+                f"{path}: PLY vertex property {prop.name} is a list, expected one number per point"
+            )
     return np.column_stack([np.asarray(vertex[k], dtype=np.float64) for k in "xyz"])
 
 
@@ -151,12 +173,37 @@ def _read_pcd(path: Path) -> FloatArray:
     with _open(path) as fh:
         try:
             pc = PointCloud.from_fileobj(fh)  # type: ignore[arg-type]  # any binary file
+        except MemoryError:
+            raise CloudError(
+                f"{path}: not a readable PCD file (its header's POINTS, WIDTH or HEIGHT is more "
+                "than fits in memory: a damaged header?)"
+            ) from None
         except Exception as exc:  # pypcd4 raises ValueError, pydantic errors, ...
-            raise CloudError(f"{path}: not a readable PCD file ({_one_line(exc)})") from None
+            raise CloudError(f"{path}: not a readable PCD file ({_pcd_problem(exc)})") from None
     missing = [k for k in "xyz" if k not in pc.fields]
     if missing:
         raise CloudError(f"{path}: PCD has no field {', '.join(missing)}")
-    return np.asarray(pc.numpy(("x", "y", "z")), dtype=np.float64).reshape(-1, 3)
+    points = np.asarray(pc.numpy(("x", "y", "z")), dtype=np.float64).reshape(-1, 3)
+    if points.shape[0] != pc.metadata.points:  # (pypcd4 reads the lines an ascii file has)
+        raise CloudError(
+            f"{path}: the header says POINTS {pc.metadata.points}, the file holds "
+            f"{points.shape[0]} (cut short, or a wrong header?)"
+        )
+    return points
+
+
+def _pcd_problem(exc: Exception) -> str:
+    """pypcd4's reason, the header fields it lacks named for a header it could not validate
+    (pydantic's message is many lines with a link)."""
+    errors = getattr(exc, "errors", None)
+    if callable(errors):
+        try:
+            fields = [str(e["loc"][0]).upper() for e in errors() if e.get("loc")]
+        except Exception:  # not pydantic's ValidationError after all
+            fields = []
+        if fields:
+            return f"its header lacks or has a bad {', '.join(dict.fromkeys(fields))}"
+    return _one_line(exc)
 
 
 def _read_las(path: Path) -> FloatArray:
@@ -166,7 +213,7 @@ def _read_las(path: Path) -> FloatArray:
         raise CloudError(
             f"{path}: reading LAS/LAZ needs laspy: pip install 'vinespray[las]'"
         ) from None
-    with _open(path) as fh:
+    with _open(path) as fh, _quiet("laspy"):
         try:
             las = laspy.read(fh)
         except laspy.errors.LaspyException as exc:
@@ -179,9 +226,27 @@ def _read_las(path: Path) -> FloatArray:
             raise CloudError(f"{path}: not a readable LAS/LAZ file ({text})") from None
         except Exception as exc:
             raise CloudError(f"{path}: not a readable LAS/LAZ file ({_one_line(exc)})") from None
+    if len(las.points) != las.header.point_count:
+        raise CloudError(
+            f"{path}: the header says {las.header.point_count} points, the file holds "
+            f"{len(las.points)} (cut short?)"
+        )
     return np.column_stack(
         [np.asarray(las.x, dtype=np.float64), np.asarray(las.y), np.asarray(las.z)]
     ).astype(np.float64)
+
+
+@contextlib.contextmanager
+def _quiet(logger: str) -> Iterator[None]:
+    """A library's own log messages held back while it reads (laspy logs "Could only read 0 of
+    the requested 5000 points" as an error: a second line beside the one vinespray gives)."""
+    lib = logging.getLogger(logger)
+    level = lib.level
+    lib.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        lib.setLevel(level)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -203,7 +268,7 @@ def read_transform(path: str | os.PathLike[str]) -> FloatArray:
     if len(rows) != 4 or any(len(r) != 4 for r in rows):
         raise CloudError(f"{source}: expected a 4x4 matrix: four lines of four numbers")
     try:
-        m = np.array([[float(c) for c in r] for r in rows])
+        m = np.array([[_number(c) for c in r] for r in rows])
     except ValueError:
         raise CloudError(f"{source}: expected a 4x4 matrix of numbers") from None
     if not np.all(np.isfinite(m)):
@@ -292,7 +357,15 @@ def read_cloud(
         )
         if matrix.shape != (4, 4):
             raise CloudError(f"transform: expected a 4x4 matrix, got shape {matrix.shape}")
-        points = apply_transform(points, matrix)
+        with np.errstate(over="ignore", invalid="ignore"):
+            points = apply_transform(points, matrix)
+        far = float(np.max(np.abs(points))) if np.isfinite(points).all() else math.inf
+        if far > MAX_ROW_FRAME_M:
+            where = transform if isinstance(transform, str | os.PathLike) else "transform"
+            raise CloudError(
+                f"{where}: puts the cloud up to {far:.3g} m from the row frame's origin (more "
+                f"than {MAX_ROW_FRAME_M:g} m: the translation is not in metres?)"
+            )
     log.info("%s: %d points", source, points.shape[0])
     return np.ascontiguousarray(points, dtype=np.float64)
 
