@@ -343,3 +343,32 @@ def test_a_transform_that_throws_the_cloud_away_is_one_line(
     line = one_error(err)
     assert code == 2 and "T.txt: " in line
     assert (f"puts the cloud up to {shown}" if shown else "4x4 matrix of numbers") in line
+
+
+@pytest.mark.parametrize(
+    ("option", "message"),
+    [
+        (["detect", "--min-gap", "1e308"], "min_gap = 1e+308: must be <= 200 m"),
+        (["scan", "--seed", "-1"], "seed = -1: expected an integer 0 to 2**32 - 1"),
+        (["scan", "--frame-spacing", "1e-9"], "frame_spacing = 1e-09: expected 0.01 to 2 m"),
+        (["scan", "--frame-spacing", "1e308"], "frame_spacing = 1e+308: expected 0.01 to 2 m"),
+        (["tune", "--trials", "1", "--seed", "-1"], "--seed = -1: expected an integer 0 to"),
+    ],
+    ids=lambda o: " ".join(o) if isinstance(o, list) else "",
+)
+def test_out_of_range_numbers_on_the_command_line_are_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], option: list[str], message: str
+) -> None:
+    """Each was an internal error: OverflowError (min gap), numpy's 'expected non-negative
+    integer' and Optuna's 'Seed must be between 0 and 2**32 - 1' (seeds), a 27.6 GiB
+    MemoryError (frame spacing 1e-9); 1e308 m between frames scanned two frames."""
+    from vinespray.perception.cloud import write_ply
+
+    write_ply(tmp_path / "c.ply", _points())  # type: ignore[arg-type]
+    source = tmp_path / "c.ply" if option[0] == "detect" else DATA / "short_row.yaml"
+    args = [option[0], source, *option[1:], "--out", tmp_path / "out.yaml"]
+    if option[0] == "tune":
+        args.append("--workers=1")
+    code, _, err = run_cli(args, capsys)
+    assert code == 2 and message in one_error(err)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.ply"]

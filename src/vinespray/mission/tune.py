@@ -228,6 +228,8 @@ def run_tune(
     optuna = import_optuna()
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise TuneError(f"--trials = {trials!r}: expected an integer >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+        raise TuneError(f"--seed = {seed!r}: expected an integer 0 to 2**32 - 1")
     if not rows:
         raise TuneError("tune needs at least one row")
     out = Path(out)

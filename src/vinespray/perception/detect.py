@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from vinespray.errors import VinesprayError
-from vinespray.perception.cloud import check_points
+from vinespray.perception.cloud import MAX_EXTENT_M, check_points
 from vinespray.perception.defaults import DEFAULT_MIN_GAP
 from vinespray.row.model import Row, make_segment
 from vinespray.schema import require
@@ -112,6 +112,9 @@ class DetectConfig:
         ):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, name, value, "must be > 0 [m]")
+        for name in ("min_gap", "min_length"):  # (a scan spans less, MAX_EXTENT_M)
+            value = getattr(self, name)
+            require(value <= MAX_EXTENT_M, name, value, f"must be <= {MAX_EXTENT_M:g} m")
         require(
             math.isfinite(self.path_clearance) and self.path_clearance >= 0,
             "path_clearance",

@@ -51,6 +51,11 @@ SCAN_VERSION = 1
 CV_FROM_MJ = np.diag([1.0, -1.0, -1.0])
 
 
+#: [m] the travel between frames: below, a scan renders thousands of frames a metre; above,
+#: the cameras' view (about 1.7 m wide across the canopy) leaves holes between frames
+MIN_FRAME_SPACING, MAX_FRAME_SPACING = 0.01, 2.0
+
+
 @dataclass(frozen=True)
 class ScanConfig:
     """The simulated scan (lengths [m], angles [deg])."""
@@ -76,7 +81,18 @@ class ScanConfig:
         require(16 <= self.width <= 4096, "width", self.width, "expected 16 to 4096 px")
         require(16 <= self.height <= 4096, "height", self.height, "expected 16 to 4096 px")
         require(10.0 <= self.hfov_deg <= 150.0, "hfov_deg", self.hfov_deg, "expected 10-150 deg")
-        require(self.frame_spacing > 0, "frame_spacing", self.frame_spacing, "must be > 0 [m]")
+        require(
+            MIN_FRAME_SPACING <= self.frame_spacing <= MAX_FRAME_SPACING,
+            "frame_spacing",
+            self.frame_spacing,
+            f"expected {MIN_FRAME_SPACING:g} to {MAX_FRAME_SPACING:g} m between frames",
+        )
+        require(
+            isinstance(self.seed, int) and 0 <= self.seed < 2**32,
+            "seed",
+            self.seed,
+            "expected an integer 0 to 2**32 - 1",
+        )
         require(0 < self.min_depth < self.max_depth, "min_depth", self.min_depth, "< max_depth")
         require(self.noise_1m >= 0, "noise_1m", self.noise_1m, "must be >= 0 [m]")
         for name in ("edge_dropout", "dropout"):
