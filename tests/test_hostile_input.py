@@ -372,3 +372,30 @@ def test_out_of_range_numbers_on_the_command_line_are_one_line(
     code, _, err = run_cli(args, capsys)
     assert code == 2 and message in one_error(err)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.ply"]
+
+
+# ---------------------------------------------------------------------------- missions, tune
+
+
+def test_a_ray_address_nobody_answers_is_one_line_at_once(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--ray nonsense:1 or 127.0.0.1:1 waited minutes in ray.init, printing Ray's own
+    'Failed to connect to GCS' lines, and left the --out folder behind."""
+    import socket
+
+    pytest.importorskip("ray")
+    with socket.socket() as s:  # a port that was free a moment ago: nobody listens there
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    block = DATA / "block_tiny" / "block.yaml"
+    for address, message in [
+        (f"127.0.0.1:{port}", f"cannot reach 127.0.0.1:{port} (Connection refused)"),
+        (f"ray://127.0.0.1:{port}", "cannot reach"),
+        ("headnode", "expected 'auto', 'local' or an address host:port"),
+        ("127.0.0.1:0", "expected 'auto', 'local' or an address host:port"),
+    ]:
+        out = tmp_path / "out"
+        code, _, err = run_cli(["mission", block, "--out", out, "--ray", address, "-q"], capsys)
+        assert code == 2 and f"--ray {address}: {message}" in one_error(err)
+        assert not out.exists()

@@ -17,6 +17,7 @@ import logging
 import multiprocessing
 import os
 import signal
+import socket
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -195,6 +196,34 @@ class RayExecutor:
                 ray.shutdown()
 
 
+#: [s] how long a Ray head's port may take to answer before ``--ray HOST:PORT`` gives up
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def check_ray_address(address: str) -> None:
+    """Raise :class:`ExecutorError` unless ``address`` is ``auto``, ``local`` or a
+    ``[ray://]host:port`` that accepts a connection within :data:`RAY_CONNECT_TIMEOUT_S`: Ray
+    itself waits minutes for an address that does not answer, printing its own log lines."""
+    if address in ("auto", "local"):
+        return
+    where = address.removeprefix("ray://")
+    host, _, port_text = where.rpartition(":")
+    host = host.strip("[]")
+    if not host or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise ExecutorError(
+            f"--ray {address}: expected 'auto', 'local' or an address host:port (ray://host:port)"
+        )
+    try:
+        with socket.create_connection((host, int(port_text)), timeout=RAY_CONNECT_TIMEOUT_S):
+            pass
+    except OSError as exc:
+        reason = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise ExecutorError(
+            f"--ray {address}: cannot reach {host}:{port_text} ({reason}); is a Ray cluster's "
+            "head running there?"
+        ) from None
+
+
 def import_ray() -> Any:
     """The ``ray`` module, or an :class:`ExecutorError` saying how to install it."""
     try:
@@ -211,6 +240,7 @@ def make_executor(*, workers: int | None = None, ray: str | None = None) -> Exec
     (``workers``; default the number of cores; 1: this process, no pool)."""
     if ray is not None:
         import_ray()
+        check_ray_address(ray)
         return RayExecutor(ray)
     if workers == 1:
         return SerialExecutor()
