@@ -5,6 +5,7 @@ removed, no failed run reported as a success. (Each test is a finding of that tr
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -399,3 +400,45 @@ def test_a_ray_address_nobody_answers_is_one_line_at_once(
         code, _, err = run_cli(["mission", block, "--out", out, "--ray", address, "-q"], capsys)
         assert code == 2 and f"--ray {address}: {message}" in one_error(err)
         assert not out.exists()
+
+
+# -------------------------------------------------------------------------------- the editor
+
+
+@pytest.fixture
+def editor(tmp_path: Path) -> object:
+    import shutil
+
+    from starlette.testclient import TestClient
+
+    from vinespray.row.io import load_row
+    from vinespray.web.app import create_app
+    from vinespray.web.session import EditorSession
+
+    root = tmp_path / "work"
+    root.mkdir()
+    shutil.copy(DATA / "short_row.yaml", root / "short_row.yaml")
+    session = EditorSession(
+        root, row=load_row(root / "short_row.yaml"), path=root / "short_row.yaml"
+    )
+    app = create_app(session, token="t", runs_dir=tmp_path / "runs")
+    return TestClient(app, headers={"Authorization": "Bearer t"}, raise_server_exceptions=False)
+
+
+def test_the_editor_names_a_file_it_cannot_write_or_open(editor: object, tmp_path: Path) -> None:
+    """Saving to a name longer than the file system takes was a 500 'internal error: OSError:
+    [Errno 36] File name too long' (and a traceback in the log); errors of a save named the
+    file by its absolute path, unlike every other message; opening a folder said 'no such
+    file'."""
+    client: Any = editor
+    long = "a" * 300 + ".yaml"
+    for call in ("/api/save", "/api/open"):
+        res = client.post(call, json={"path": long})
+        assert res.status_code == 400, res.text
+        assert "File name too long" in res.json()["error"]
+    res = client.post("/api/save", json={"path": "notes.txt"})
+    assert res.status_code == 400
+    assert res.json()["error"].startswith("notes.txt: unknown row file type '.txt'")
+    (tmp_path / "work" / "sub").mkdir()
+    res = client.post("/api/open", json={"path": "sub"})
+    assert res.status_code == 400 and "'sub': is a folder, not a row file" in res.json()["error"]

@@ -198,8 +198,14 @@ class EditorSession:
     def open(self, relative: object) -> dict[str, Any]:
         """Load a row file inside the folder and edit it (the file becomes the one edited)."""
         path = resolve_inside(self.root, relative)
-        if not path.is_file():
-            raise NotFound(f"{relative}: no such file in the folder")
+        try:
+            is_file, is_dir = path.is_file(), path.is_dir()
+        except OSError as exc:  # (a name too long, ...)
+            raise VinesprayError(f"{relative!r}: cannot read: {exc.strerror or exc}") from None
+        if is_dir:
+            raise VinesprayError(f"{relative!r}: is a folder, not a row file")
+        if not is_file:
+            raise NotFound(f"{relative!r}: no such file in the folder")
         source = relative_name(self.root, path)
         try:
             row = load_row(path)
@@ -229,14 +235,15 @@ class EditorSession:
         else:
             path = resolve_inside(self.root, relative)
         row = self.valid_row()
-        if path.is_dir():
-            raise VinesprayError(f"{relative_name(self.root, path)}: is a folder, not a row file")
+        name = relative_name(self.root, path)
         try:
+            if path.is_dir():
+                raise VinesprayError(f"{name}: is a folder, not a row file")
             save_row(row, path)
-        except OSError as exc:
-            raise VinesprayError(
-                f"{relative_name(self.root, path)}: cannot write: {exc.strerror or exc}"
-            ) from None
+        except OSError as exc:  # (a name too long, no permission, ...)
+            raise VinesprayError(f"{name}: cannot write: {exc.strerror or exc}") from None
+        except VinesprayError as exc:  # named as the page names it, not by its full path
+            raise VinesprayError(str(exc).replace(str(path), name, 1)) from None
         self.path = path
         log.info("saved %s", path)
         return {"path": self.source}
