@@ -442,3 +442,12 @@ def test_the_editor_names_a_file_it_cannot_write_or_open(editor: object, tmp_pat
     (tmp_path / "work" / "sub").mkdir()
     res = client.post("/api/open", json={"path": "sub"})
     assert res.status_code == 400 and "'sub': is a folder, not a row file" in res.json()["error"]
+
+
+def test_the_editor_refuses_a_json_key_given_twice(editor: object) -> None:
+    """{"x": [0, 1], "x": [0, 2], ...} was accepted as the last x (the YAML reader refuses a
+    key given twice)."""
+    client: Any = editor
+    body = b'{"segments": [{"x": [0, 1], "x": [0, 2], "lower": [0.5, 0.5], "upper": [1, 1]}]}'
+    res = client.put("/api/row", content=body)
+    assert res.status_code == 400 and res.json()["error"] == "malformed JSON: key 'x' given twice"

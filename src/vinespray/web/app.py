@@ -117,6 +117,17 @@ def _reject_constant(name: str) -> None:
     raise ValueError(f"{name} is not JSON")
 
 
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object's pairs as a dict; a key given twice is refused (as the YAML reader
+    refuses it), not silently the last one."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise ValueError(f"key {key!r} given twice")
+        out[key] = value
+    return out
+
+
 async def _json(request: Request, *, required: bool = True) -> Any:
     """The request's JSON body; raises :class:`BadRequest` for malformed JSON."""
     chunks: list[bytes] = []
@@ -132,7 +143,9 @@ async def _json(request: Request, *, required: bool = True) -> Any:
             raise BadRequest("expected a JSON body")
         return None
     try:
-        return json.loads(raw.decode("utf-8"), parse_constant=_reject_constant)
+        return json.loads(
+            raw.decode("utf-8"), parse_constant=_reject_constant, object_pairs_hook=_unique_keys
+        )
     except (ValueError, UnicodeDecodeError, RecursionError) as exc:
         raise BadRequest(f"malformed JSON: {exc}") from None
 
