@@ -451,3 +451,22 @@ def test_the_editor_refuses_a_json_key_given_twice(editor: object) -> None:
     body = b'{"segments": [{"x": [0, 1], "x": [0, 2], "lower": [0.5, 0.5], "upper": [1, 1]}]}'
     res = client.put("/api/row", content=body)
     assert res.status_code == 400 and res.json()["error"] == "malformed JSON: key 'x' given twice"
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [("notes.txt", "unknown row file type '.txt'"), ("sub", "sub: is a folder, not a row file")],
+)
+def test_edit_refuses_a_row_name_it_could_never_save(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    name: str,
+    message: str,
+) -> None:
+    """vinespray edit notes.txt started the editor on a name no save could write."""
+    pytest.importorskip("uvicorn")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "sub").mkdir()
+    code, out, err = run_cli(["edit", name, "--no-browser"], capsys)
+    assert code == 2 and out == "" and message in one_error(err)

@@ -76,7 +76,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
     from vinespray.config import load_config
     from vinespray.web import background as bg
     from vinespray.web.app import create_app
-    from vinespray.web.paths import resolve_inside
+    from vinespray.web.paths import ROW_SUFFIXES, resolve_inside
     from vinespray.web.session import EditorSession
 
     root = Path.cwd().resolve()
@@ -96,6 +96,13 @@ def cmd_edit(args: argparse.Namespace) -> int:
                 "vinespray edit in a folder that holds the row (it saves only inside it)"
             )
         path = resolve_inside(root, relative)  # files are saved inside the folder only
+        if path.is_dir():
+            raise VinesprayError(f"{args.row}: is a folder, not a row file")
+        if path.suffix.lower() not in ROW_SUFFIXES:  # (it could never be saved)
+            raise VinesprayError(
+                f"{args.row}: unknown row file type {path.suffix!r} (expected "
+                f"{', '.join(ROW_SUFFIXES)})"
+            )
         if not path.exists():
             log.info("%s: no such file yet, starting with an empty row", args.row)
     elif back.detected is not None:
