@@ -470,3 +470,48 @@ def test_edit_refuses_a_row_name_it_could_never_save(
     (tmp_path / "sub").mkdir()
     code, out, err = run_cli(["edit", name, "--no-browser"], capsys)
     assert code == 2 and out == "" and message in one_error(err)
+
+
+BLOCK_BASE = """\
+version: 1
+row_spacing: 2.5
+headland: 4.0
+refill: {x: -4.0, y: 0.0}
+"""
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("rows: [{name: a}, {name: b}]", "rows = a list of 2 items: no row has a side to spray"),
+        ('rows: [{name: "a\\nb", left: r.yaml}]', "rows[0].name = 'a\\nb': must be one line"),
+        ('name: "x\\ty"\nrows: [{name: a, left: r.yaml}]', "name = 'x\\ty': must be one line"),
+        ("vehicle: {speed: 1e-300}\nrows: [{name: a, left: r.yaml}]", "vehicle.speed = 1e-300:"),
+        ("vehicle: {speed: 1e300}\nrows: [{name: a, left: r.yaml}]", "vehicle.speed = 1e+300:"),
+        ("refill_x", "refill.x = 1e+300: must be <= 10000"),
+        ("spacing", "row_spacing = 1e+300: must be <= 10000"),
+        ("tank_l: 1e300\nrows: [{name: a, left: r.yaml}]", "tank_l = 1e+300: must be <= 100000"),
+    ],
+)
+def test_a_block_that_sprays_nothing_or_makes_no_sense_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, message: str
+) -> None:
+    """A block with no side to spray reported '0 passes, 0.00 h' with exit 0; row_spacing 1e300
+    was an internal error (LinAlgError: Singular matrix); a refill station 1e300 m away or a
+    headland speed of 1e-300 m/s gave times of 300 digits; a line break in a row's name split
+    its line of report.md's table."""
+    import shutil
+
+    shutil.copy(DATA / "short_row.yaml", tmp_path / "r.yaml")
+    rows = "rows: [{name: a, left: r.yaml}]"
+    if text == "refill_x":
+        body = BLOCK_BASE.replace("x: -4.0", "x: 1e300") + rows
+    elif text == "spacing":
+        body = BLOCK_BASE.replace("row_spacing: 2.5", "row_spacing: 1e300") + rows
+    else:
+        body = BLOCK_BASE + text
+    (tmp_path / "b.yaml").write_text(body + "\n")
+    out = tmp_path / "out"
+    code, _, err = run_cli(["mission", tmp_path / "b.yaml", "--out", out, "--workers=1"], capsys)
+    assert code == 2 and message in one_error(err)
+    assert not out.exists()

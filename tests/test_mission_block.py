@@ -88,7 +88,7 @@ def test_defaults() -> None:
         ({"version": 2}, "version = 2: unsupported"),
         ({"refill": {"y": 0}}, "refill.x: missing"),
         ({"refill": {"x": 0, "y": 0, "time_s": -1}}, "refill.time_s = -1: must be >= 0"),
-        ({"vehicle": {"speed": -1}}, "vehicle.speed = -1: must be > 0"),
+        ({"vehicle": {"speed": -1}}, "vehicle.speed = -1: must be >= 0.01"),
         ({"vehicle": 0}, "vehicle = 0: expected a mapping"),
         ({"vehicle": []}, "vehicle = a list of 0 items: expected a mapping"),
         ({"rows": []}, "rows = a list of 0 items: expected a list of at least one row"),

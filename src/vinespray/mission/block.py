@@ -5,25 +5,26 @@ across them, and row ``i`` of the list lies along x at ``y = i * row_spacing``):
 
     version: 1                 # optional; other versions are rejected
     name: block-a              # optional, free text (default: the file's stem)
-    row_spacing: 2.5           # [m] > 0, required
+    row_spacing: 2.5           # [m] > 0, required (lengths and places: at most 10 km)
     headland: 6.0              # [m] > 0 and >= vehicle.turn_radius, required
     arm_side: right            # right (default) or left: the arm sprays to the vehicle's right
                                #   (left) when it drives along +x
-    tank_l: 30.0               # [L] > 0 (default 30, the paper's robot)
-    refill: {x: -6.0, y: 0.0, time_s: 300.0}   # station in the block frame; time_s >= 0
+    tank_l: 30.0               # [L] > 0, <= 100 000 (default 30, the paper's robot)
+    refill: {x: -6.0, y: 0.0, time_s: 300.0}   # station in the block frame; time_s 0 to 86400
                                                #   (default 300) to refill the tank there
-    vehicle: {speed: 0.8, turn_radius: 1.5}    # [m/s] > 0 in the headlands, [m] >= 0
+    vehicle: {speed: 0.8, turn_radius: 1.5}    # [m/s] 0.01 to 10 in the headlands, [m] >= 0
     config: run.yaml           # optional run configuration for every pass (see --config)
     rows:                      # required, at least one, in order of increasing y
-      - name: r1               # required, unique
+      - name: r1               # required, unique, one line
         left: r1_left.yaml     # canopy of the side facing +y; optional
         right: r1_right.csv    # canopy of the side facing -y; optional
         config: young.yaml     # optional run configuration for this row's passes
 
 Every path is relative to the block file. A side is a row file (``.yaml``, ``.yml`` or
 ``.csv``, :mod:`vinespray.row.io`) with x from the row's start (x = 0 at the block frame's
-x = 0), whichever way the robot drives it; an absent side is not sprayed. Every problem raises
-:class:`BlockError` with one line naming the block file, the field and the value.
+x = 0), whichever way the robot drives it; an absent side is not sprayed (some row must have
+one). Every problem raises :class:`BlockError` with one line naming the block file, the field
+and the value.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from vinespray.row.io import (
     show,
     strict_yaml,
 )
-from vinespray.row.model import Row
+from vinespray.row.model import X_MAX, Row
 
 FORMAT_VERSION = 1
 Side = Literal["left", "right"]
@@ -144,6 +145,16 @@ class Block:
 # ----------------------------------------------------------------------------------- reading
 
 
+#: [m] the farthest a block's lengths and places reach (a row file's x ends there too)
+BLOCK_MAX_M = X_MAX
+#: [m/s] the vehicle's headland speed: at least this (slower would take years), at most this
+SPEED_MIN, SPEED_MAX = 0.01, 10.0
+#: [s] the longest refill (a day)
+REFILL_MAX_S = 86_400.0
+#: [L] the largest tank
+TANK_MAX_L = 100_000.0
+
+
 class _Reader:
     """Checks one block file's fields; every error starts with the file's name."""
 
@@ -162,10 +173,17 @@ class _Reader:
         return data
 
     def number(
-        self, data: Mapping[Any, Any], key: str, where: str, *, default: float | None, low: float
+        self,
+        data: Mapping[Any, Any],
+        key: str,
+        where: str,
+        *,
+        default: float | None,
+        low: float,
+        high: float = BLOCK_MAX_M,
     ) -> float:
-        """``data[key]`` as a finite number >= ``low``; ``default`` when absent (None:
-        required)."""
+        """``data[key]`` as a finite number in [``low``, ``high``]; ``default`` when absent
+        (None: required)."""
         at = f"{where}.{key}" if where else key
         if key not in data:
             if default is None:
@@ -175,12 +193,20 @@ class _Reader:
         out = finite_number(value, f"{self.source}: {at}", error=BlockError)
         if out < low:
             raise self.fail(at, value, f"must be >= {low:g}")
+        if out > high:
+            raise self.fail(at, value, f"must be <= {high:g}")
         return out
 
     def positive(
-        self, data: Mapping[Any, Any], key: str, where: str, *, default: float | None
+        self,
+        data: Mapping[Any, Any],
+        key: str,
+        where: str,
+        *,
+        default: float | None,
+        high: float = BLOCK_MAX_M,
     ) -> float:
-        out = self.number(data, key, where, default=default, low=-math.inf)
+        out = self.number(data, key, where, default=default, low=-math.inf, high=high)
         if out <= 0.0:
             raise self.fail(f"{where}.{key}" if where else key, data[key], "must be > 0")
         return out
@@ -194,6 +220,8 @@ class _Reader:
         value = data[key]
         if not isinstance(value, str):
             raise self.fail(at, value, "expected a string (quote it)")
+        if any(ord(c) < 32 or ord(c) == 127 for c in value):  # (a line break splits report.md)
+            raise self.fail(at, value, "must be one line of text (no control characters)")
         return value
 
     def path(self, value: Any, at: str) -> Path:
@@ -239,19 +267,21 @@ def parse_block(data: object, *, source: str) -> Block:
     arm_side = top.get("arm_side", "right")
     if arm_side not in SIDES:
         raise rd.fail("arm_side", arm_side, "expected 'left' or 'right'")
-    tank = rd.positive(top, "tank_l", "", default=30.0)
+    tank = rd.positive(top, "tank_l", "", default=30.0, high=TANK_MAX_L)
     if "refill" not in top:
         raise BlockError(f"{source}: refill: missing (a mapping with x, y and time_s)")
     ref = rd.keys(top["refill"], _REFILL_KEYS, "refill")
     refill = Refill(
-        x=rd.number(ref, "x", "refill", default=None, low=-math.inf),
-        y=rd.number(ref, "y", "refill", default=None, low=-math.inf),
-        time_s=rd.number(ref, "time_s", "refill", default=300.0, low=0.0),
+        x=rd.number(ref, "x", "refill", default=None, low=-BLOCK_MAX_M),
+        y=rd.number(ref, "y", "refill", default=None, low=-BLOCK_MAX_M),
+        time_s=rd.number(ref, "time_s", "refill", default=300.0, low=0.0, high=REFILL_MAX_S),
     )
     given = top.get("vehicle")  # absent or null: the defaults; anything else must be a mapping
     veh = rd.keys({} if given is None else given, _VEHICLE_KEYS, "vehicle")
     vehicle = Vehicle(
-        speed=rd.positive(veh, "speed", "vehicle", default=Vehicle.speed),
+        speed=rd.number(
+            veh, "speed", "vehicle", default=Vehicle.speed, low=SPEED_MIN, high=SPEED_MAX
+        ),
         turn_radius=rd.number(veh, "turn_radius", "vehicle", default=Vehicle.turn_radius, low=0.0),
     )
     if headland < vehicle.turn_radius:
@@ -295,6 +325,8 @@ def parse_block(data: object, *, source: str) -> Block:
                 paths=paths,
             )
         )
+    if not any(r.left or r.right for r in rows):
+        raise rd.fail("rows", raw_rows, "no row has a side to spray (give left or right files)")
     return Block(
         name=name,
         row_spacing=spacing,
