@@ -515,3 +515,19 @@ def test_a_block_that_sprays_nothing_or_makes_no_sense_is_one_line(
     code, _, err = run_cli(["mission", tmp_path / "b.yaml", "--out", out, "--workers=1"], capsys)
     assert code == 2 and message in one_error(err)
     assert not out.exists()
+
+
+def test_a_tank_smaller_than_a_pass_is_said_beside_0_refills(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    """tank_l: 0.001 for a pass of 0.03 L printed '0 refills' and nothing else (the warning was
+    only in report.md and mission.json)."""
+    import shutil
+
+    shutil.copy(DATA / "short_row.yaml", tmp_path / "r.yaml")
+    block = tmp_path / "b.yaml"
+    block.write_text(BLOCK_BASE + "tank_l: 0.001\nrows: [{name: a, left: r.yaml}]\n")
+    code, out, _ = run_cli(["mission", block, "--out", tmp_path / "out", "--workers=1"], capsys)
+    assert code == 0 and "0 refills" in out
+    warnings = [r.getMessage() for r in caplog.records if r.levelname in ("warning", "WARNING")]
+    assert any("needs 0.03 L, more than the 0.001 L tank" in w for w in warnings), warnings

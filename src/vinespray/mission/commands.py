@@ -6,8 +6,11 @@ Heavy modules (the simulator, Ray, Optuna, matplotlib) are imported inside the h
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 EXIT_FAILED_PASS = 1
 
@@ -109,6 +112,8 @@ def cmd_mission(args: argparse.Namespace) -> int:
         sys.stderr.write(
             f"vinespray: pass {failed['row']}/{failed['side']} failed: {failed['error']}\n"
         )
+    for warning in doc["warnings"]:  # (in report.md too, but "0 refills" must not stand alone)
+        log.warning("%s", warning)
     return 0 if doc["complete"] else EXIT_FAILED_PASS
 
 
