@@ -531,3 +531,25 @@ def test_a_tank_smaller_than_a_pass_is_said_beside_0_refills(
     assert code == 0 and "0 refills" in out
     warnings = [r.getMessage() for r in caplog.records if r.levelname in ("warning", "WARNING")]
     assert any("needs 0.03 L, more than the 0.001 L tank" in w for w in warnings), warnings
+
+
+def test_a_negative_ply_count_does_not_kill_the_process(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """'element vertex -1' in a binary PLY without properties killed Python with SIGFPE
+    (numpy's memmap divided by zero inside plyfile): exit 136, no message at all. Run in a
+    child process, so that the old crash fails this test instead of ending the test run."""
+    import subprocess
+    import sys
+
+    path = tmp_path / "c.ply"
+    path.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex -1\nend_header\n")
+    code = "from vinespray.cli import main; raise SystemExit(main(['detect', '{}', '--out', '{}']))"
+    done = subprocess.run(
+        [sys.executable, "-c", code.format(path, tmp_path / "r.yaml")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert "element 'vertex' count '-1': expected a whole number >= 0" in one_error(done.stderr)

@@ -147,6 +147,7 @@ def _read_ply(path: Path) -> FloatArray:
     import plyfile
 
     with _open(path) as fh:
+        _check_ply_counts(fh, path)
         try:
             ply = plyfile.PlyData.read(fh)
         except Exception as exc:  # plyfile raises PlyParseError, ValueError, struct.error, ...
@@ -165,6 +166,24 @@ def _read_ply(path: Path) -> FloatArray:
                 f"{path}: PLY vertex property {prop.name} is a list, expected one number per point"
             )
     return np.column_stack([np.asarray(vertex[k], dtype=np.float64) for k in "xyz"])
+
+
+_PLY_ELEMENT = re.compile(rb"^element\s+(\S+)\s+(\S+)\s*$", re.MULTILINE)
+
+
+def _check_ply_counts(fh: IO[bytes], path: Path) -> None:
+    """Refuse an element count that is not a whole number >= 0 before plyfile sees it: a
+    binary file's ``element vertex -1`` without properties makes numpy's memmap divide by zero,
+    which kills the process (SIGFPE: plyfile 1.1, numpy 2). Reads the header's first 64 kB."""
+    head = fh.read(65536)
+    fh.seek(0)
+    head = head.split(b"end_header", 1)[0]
+    for name, count in _PLY_ELEMENT.findall(head):
+        if not count.isdigit():
+            raise CloudError(
+                f"{path}: not a readable PLY file (element {name.decode(errors='replace')!r} "
+                f"count {count.decode(errors='replace')[:20]!r}: expected a whole number >= 0)"
+            )
 
 
 def _read_pcd(path: Path) -> FloatArray:
