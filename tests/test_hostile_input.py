@@ -553,3 +553,17 @@ def test_a_negative_ply_count_does_not_kill_the_process(
     )
     assert done.returncode == 2, (done.returncode, done.stderr)
     assert "element 'vertex' count '-1': expected a whole number >= 0" in one_error(done.stderr)
+
+
+def test_an_ascii_pcd_without_its_points_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It printed numpy's two-line 'UserWarning: loadtxt: input contained no data' first."""
+    import warnings
+
+    path = tmp_path / "c.pcd"
+    path.write_text(PCD_HEADER.format(n=5, data="ascii"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a warning that reached the user fails the test
+        code, _, err = run_cli(["detect", path, "--out", tmp_path / "r.yaml"], capsys)
+    assert code == 2 and "the header says POINTS 5, the file holds 0" in one_error(err)

@@ -191,7 +191,9 @@ def _read_pcd(path: Path) -> FloatArray:
 
     with _open(path) as fh:
         try:
-            pc = PointCloud.from_fileobj(fh)  # type: ignore[arg-type]  # any binary file
+            with warnings.catch_warnings():  # numpy's "input contained no data": said below
+                warnings.simplefilter("ignore", UserWarning)
+                pc = PointCloud.from_fileobj(fh)  # type: ignore[arg-type]  # any binary file
         except MemoryError:
             raise CloudError(
                 f"{path}: not a readable PCD file (its header's POINTS, WIDTH or HEIGHT is more "
