@@ -567,3 +567,17 @@ def test_an_ascii_pcd_without_its_points_is_one_line(
         warnings.simplefilter("error")  # a warning that reached the user fails the test
         code, _, err = run_cli(["detect", path, "--out", tmp_path / "r.yaml"], capsys)
     assert code == 2 and "the header says POINTS 5, the file holds 0" in one_error(err)
+
+
+def test_the_mission_says_how_many_processes_ran(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--workers 100000 on three passes said '7.5 s on 100000 local worker processes' (the pool
+    starts one process a pass)."""
+    import json
+
+    out = tmp_path / "out"
+    args = ["mission", DATA / "block_tiny" / "block.yaml", "--out", out, "--workers", "100000"]
+    code, printed, _ = run_cli([*args, "-q"], capsys)
+    assert code == 0 and "on 3 local worker processes" in printed
+    assert json.loads((out / "mission.json").read_text())["run"]["executor"].startswith("3 ")

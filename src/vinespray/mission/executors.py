@@ -87,10 +87,16 @@ class ProcessExecutor:
             raise ExecutorError(f"workers = {workers!r}: expected an integer >= 1")
         self.workers = n
         self.max_retries = max_retries
-        self.description = f"{n} local worker process{'es' if n > 1 else ''}"
+        self.description = self._describe(n)
+
+    @staticmethod
+    def _describe(n: int) -> str:
+        return f"{n} local worker process{'es' if n > 1 else ''}"
 
     def run(self, fn: Job[T], tasks: Sequence[T]) -> Iterator[tuple[int, dict[str, Any]]]:
         todo = list(range(len(tasks)))
+        # what ran, not what was allowed: --workers 100000 on 3 passes starts 3 processes
+        self.description = self._describe(max(1, min(self.workers, len(tasks))))
         for attempt in range(self.max_retries + 1):
             if not todo:
                 return
