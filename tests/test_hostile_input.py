@@ -581,3 +581,35 @@ def test_the_mission_says_how_many_processes_ran(
     code, printed, _ = run_cli([*args, "-q"], capsys)
     assert code == 0 and "on 3 local worker processes" in printed
     assert json.loads((out / "mission.json").read_text())["run"]["executor"].startswith("3 ")
+
+
+def test_the_editor_queues_a_few_simulations_not_any_number(tmp_path: Path) -> None:
+    """POST /api/simulate queued every request: a script's loop queued thousands of runs, each
+    taking a core for seconds, one after the other until the editor stopped."""
+    import threading
+
+    from starlette.testclient import TestClient
+
+    from vinespray.row.io import load_row
+    from vinespray.web.app import create_app
+    from vinespray.web.jobs import MAX_WAITING, Jobs
+    from vinespray.web.session import EditorSession
+
+    release = threading.Event()
+
+    def runner(*args: object) -> dict[str, Any]:
+        release.wait(10)
+        return {"finished": True}
+
+    root = tmp_path / "work"
+    root.mkdir()
+    session = EditorSession(root, row=load_row(DATA / "short_row.yaml"))
+    jobs = Jobs(runner=runner)
+    app = create_app(session, token="t", runs_dir=tmp_path / "runs", jobs=jobs)
+    client = TestClient(app, headers={"Authorization": "Bearer t"})
+    try:
+        answers = [client.post("/api/simulate") for _ in range(MAX_WAITING + 2)]
+        assert [a.status_code for a in answers] == [200] * MAX_WAITING + [400, 400]
+        assert "simulations are waiting or running" in answers[-1].json()["error"]
+    finally:
+        release.set()

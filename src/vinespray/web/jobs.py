@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from vinespray.config import RunConfig
-from vinespray.errors import one_line
+from vinespray.errors import VinesprayError, one_line
 from vinespray.row.model import Row
 
 log = logging.getLogger(__name__)
@@ -70,6 +70,14 @@ class Job:
         }
 
 
+#: runs that may wait or run at once (each takes a core for seconds to minutes)
+MAX_WAITING = 4
+
+
+class JobsBusy(VinesprayError):
+    """Too many simulations are waiting already (HTTP 400)."""
+
+
 Runner = Callable[[Row, RunConfig, Path, Callable[[float], None]], dict[str, Any]]
 
 
@@ -85,8 +93,15 @@ class Jobs:
         self._worker: threading.Thread | None = None
 
     def start(self, row: Row, config: RunConfig, *, out_dir: Path | None, runs_dir: Path) -> Job:
-        """Queue a run of ``row``; it writes ``out_dir``, or ``runs_dir/run-<id>`` if None."""
+        """Queue a run of ``row``; it writes ``out_dir``, or ``runs_dir/run-<id>`` if None.
+        Raises :class:`JobsBusy` when :data:`MAX_WAITING` runs are already waiting or running."""
         with self._lock:
+            waiting = sum(1 for j in self._jobs.values() if j.state == "running")
+            if waiting >= MAX_WAITING:
+                raise JobsBusy(
+                    f"{waiting} simulations are waiting or running (at most {MAX_WAITING}); "
+                    "start this one when one has finished"
+                )
             job_id = str(len(self._jobs) + 1)
             job = Job(id=job_id, out_dir=out_dir or runs_dir / f"run-{job_id}")
             self._jobs[job.id] = job
