@@ -613,3 +613,44 @@ def test_the_editor_queues_a_few_simulations_not_any_number(tmp_path: Path) -> N
         assert "simulations are waiting or running" in answers[-1].json()["error"]
     finally:
         release.set()
+
+
+@pytest.fixture(scope="module")
+def finished_mission(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A block of one side, simulated: its folder holds the block, the row and out/."""
+    import shutil
+
+    folder = tmp_path_factory.mktemp("mission")
+    shutil.copy(DATA / "short_row.yaml", folder / "r.yaml")
+    (folder / "b.yaml").write_text(BLOCK_BASE + "rows: [{name: a, left: r.yaml}]\n")
+    assert (
+        main(["mission", str(folder / "b.yaml"), "--out", str(folder / "out"), "-q", "--workers=1"])
+        == 0
+    )
+    return folder
+
+
+@pytest.mark.parametrize("value", ["abc", float("nan"), -1.0, None])
+def test_resume_simulates_a_damaged_stored_pass_again(
+    finished_mission: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], value: object
+) -> None:
+    """A stored pass with liquid_l 'abc' (or none) was an internal error on --resume
+    (ValueError, KeyError); with NaN the mission reported 'nan L' with exit 0."""
+    import json
+    import shutil
+
+    shutil.copytree(finished_mission, tmp_path / "m")
+    out = tmp_path / "m" / "out"
+    (stored,) = (out / "passes").glob("*.json")
+    data = json.loads(stored.read_text())
+    good = data["result"]["liquid_l"]
+    if value is None:
+        del data["result"]["liquid_l"]
+    else:
+        data["result"]["liquid_l"] = value
+    stored.write_text(json.dumps(data))
+    args = ["mission", tmp_path / "m" / "b.yaml", "--out", out, "--workers=1", "-q", "--resume"]
+    code, printed, _ = run_cli(args, capsys)
+    assert code == 0 and "1 simulated, 0 reused" in printed
+    doc = json.loads((out / "mission.json").read_text())
+    assert doc["totals"]["liquid_l"] == pytest.approx(good)

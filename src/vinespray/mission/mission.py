@@ -17,6 +17,7 @@ import dataclasses
 import hashlib
 import json
 import logging
+import math
 import re
 import time
 from collections.abc import Callable
@@ -33,8 +34,8 @@ from vinespray.io_util import atomic_write, check_writable, make_dirs
 from vinespray.mission.block import Block
 from vinespray.mission.executors import Executor, SerialExecutor
 from vinespray.mission.plan import Leg, Pass, place_refills, plan, route, totals
-from vinespray.mission.run_pass import run_pass
-from vinespray.row.io import row_to_mapping
+from vinespray.mission.run_pass import PASS_METRICS, run_pass
+from vinespray.row.io import row_to_mapping, show
 from vinespray.row.model import Row
 from vinespray.schema import to_mapping
 
@@ -134,13 +135,21 @@ class PassStore:
         return self.dir / f"{key}.json"
 
     def get(self, key: str) -> dict[str, Any] | None:
-        """The stored result of ``key``, or None (absent or unreadable: computed again)."""
+        """The stored result of ``key``, or None (absent, unreadable or damaged: computed
+        again). A stored result is a finished pass: :data:`PASS_METRICS` with ``finished``
+        true and finite numbers (a file edited by hand or half-restored is not reused)."""
         try:
             data = json.loads(self.path(key).read_text(encoding="utf-8"))
         except (OSError, ValueError):
             return None
         result = data.get("result") if isinstance(data, dict) else None
-        return result if isinstance(result, dict) and data.get("key") == key else None
+        if not isinstance(result, dict) or data.get("key") != key:
+            return None
+        problem = _stored_problem(result)
+        if problem is not None:
+            log.warning("%s: %s; simulating the pass again", self.path(key), problem)
+            return None
+        return result
 
     def put(self, key: str, label: str, result: dict[str, Any]) -> None:
         with atomic_write(self.path(key)) as fh:
@@ -155,6 +164,21 @@ class PassStore:
                     path.unlink()
                     n += 1
         return n
+
+
+def _stored_problem(result: dict[str, Any]) -> str | None:
+    """What makes a stored pass result unusable (starting with the field), else None."""
+    if "error" in result or result.get("finished") is not True:
+        return f"finished = {show(result.get('finished'))}: a stored pass is a finished one"
+    for name in PASS_METRICS:
+        if name == "finished":
+            continue
+        value = result.get(name)
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return f"{name} = {show(value)}: expected a number"
+        if not math.isfinite(value) or value < 0:
+            return f"{name} = {value!r}: expected a finite number >= 0"
+    return None
 
 
 def prepare_out(out: Path, *, resume: bool) -> PassStore:
