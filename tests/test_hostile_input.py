@@ -50,6 +50,17 @@ def test_a_row_far_longer_than_a_row_is_refused(
     assert code == 2 and "line 3: segments[0].x[1]" in one_error(err)
 
 
+def test_a_csv_row_with_old_mac_line_breaks_reads(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Lone CR line breaks made the whole file its header: "header = 'segment,x,lower,upper\\r0,
+    0,0.5,1...': expected segment,x,lower,upper" (the YAML reader takes them)."""
+    path = tmp_path / "cr.csv"
+    path.write_bytes(b"segment,x,lower,upper\r0,0,0.5,1\r0,1,0.5,1\r0,2,-0.5,1\r")
+    code, _, err = run_cli(["validate", path], capsys)
+    assert code == 2 and "cr.csv: line 4: segments[0].lower[2] = -0.5" in one_error(err)
+
+
 # -------------------------------------------------------------------------- where outputs go
 
 

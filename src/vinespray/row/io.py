@@ -58,6 +58,8 @@ _MAX_REPR = 60
 # ASCII decimal numbers only: no "nan", "inf", underscores or non-ASCII digits.
 _CSV_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _CSV_INDEX = re.compile(r"[0-9]+")
+# lines end in LF, CRLF or a lone CR (an old Mac's files; YAML reads those too)
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
 
 
 def show(value: Any) -> str:
@@ -318,8 +320,7 @@ def _csv_groups(
     header_seen = False
     # per segment: its points and the file line of each
     groups: list[tuple[list[list[float]], list[int]]] = []
-    for number, raw in enumerate(text.split("\n"), start=1):
-        line = raw.removesuffix("\r")
+    for number, line in enumerate(_LINE_BREAK.split(text), start=1):
         stripped = line.strip()
         at = f"{source}: line {number}"
         if not stripped:
