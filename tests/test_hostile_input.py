@@ -61,6 +61,13 @@ def test_a_csv_row_with_old_mac_line_breaks_reads(
     assert code == 2 and "cr.csv: line 4: segments[0].lower[2] = -0.5" in one_error(err)
 
 
+def test_a_utf16_row_file_is_named_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "u16.csv"
+    path.write_bytes("segment,x,lower,upper\n0,0,0.5,1\n0,1,0.5,1\n".encode("utf-16"))
+    code, _, err = run_cli(["validate", path], capsys)
+    assert code == 2 and "byte 0: not UTF-8 text (UTF-16 text: save it as UTF-8)" in one_error(err)
+
+
 # -------------------------------------------------------------------------- where outputs go
 
 

@@ -267,4 +267,5 @@ def read_text(path: str | os.PathLike[str], *, what: str, error: type[Exception]
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
-        raise error(f"{path}: byte {exc.start}: not UTF-8 text") from None
+        hint = " (UTF-16 text: save it as UTF-8)" if data[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise error(f"{path}: byte {exc.start}: not UTF-8 text{hint}") from None
