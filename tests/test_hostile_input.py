@@ -471,6 +471,16 @@ def test_the_editor_refuses_a_json_key_given_twice(editor: object) -> None:
     assert res.status_code == 400 and res.json()["error"] == "malformed JSON: key 'x' given twice"
 
 
+def _no_server(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``vinespray edit`` fails at once instead of serving, should it get that far."""
+    uvicorn = pytest.importorskip("uvicorn")
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("the editor started")
+
+    monkeypatch.setattr(uvicorn.Server, "run", refuse)
+
+
 @pytest.mark.parametrize(
     ("name", "message"),
     [("notes.txt", "unknown row file type '.txt'"), ("sub", "sub: is a folder, not a row file")],
@@ -483,7 +493,7 @@ def test_edit_refuses_a_row_name_it_could_never_save(
     message: str,
 ) -> None:
     """vinespray edit notes.txt started the editor on a name no save could write."""
-    pytest.importorskip("uvicorn")
+    _no_server(monkeypatch)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "sub").mkdir()
     code, out, err = run_cli(["edit", name, "--no-browser"], capsys)
@@ -672,3 +682,38 @@ def test_resume_simulates_a_damaged_stored_pass_again(
     assert code == 0 and "1 simulated, 0 reused" in printed
     doc = json.loads((out / "mission.json").read_text())
     assert doc["totals"]["liquid_l"] == pytest.approx(good)
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "message"),
+    [
+        ("p.png", b"\x00" * 100, "not a PNG image"),
+        ("p.jpg", b"\x89PNG\r\n\x1a\n" + b"\x00" * 50, "not a JPEG image"),
+        ("p.svg", b"garbage", "not an SVG image"),
+        ("p.png", None, "p.png: is a folder, not a photo"),
+    ],
+)
+def test_edit_refuses_a_photo_the_browser_cannot_show(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    name: str,
+    content: bytes | None,
+    message: str,
+) -> None:
+    """--image of random bytes named .png started the editor with a broken image; a folder
+    named p.png was 'no such file'."""
+    from web_fixtures import write_png
+
+    _no_server(monkeypatch)
+    monkeypatch.chdir(tmp_path)
+    if content is None:
+        (tmp_path / name).mkdir()
+    else:
+        (tmp_path / name).write_bytes(content)
+    code, out, err = run_cli(["edit", "--image", name, "--no-browser"], capsys)
+    assert code == 2 and out == "" and message in one_error(err)
+    from vinespray.web.background import photo
+
+    write_png(tmp_path / "good.png", 4, 3)  # a real PNG passes
+    assert photo(tmp_path / "good.png").kind == "image"

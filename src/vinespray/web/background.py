@@ -66,9 +66,39 @@ def photo(path: str | Path) -> Background:
     if image.suffix.lower() not in IMAGE_TYPES:
         known = ", ".join(IMAGE_TYPES)
         raise VinesprayError(f"--image {image}: unknown image type (expected one of {known})")
+    if image.is_dir():
+        raise VinesprayError(f"--image {image}: is a folder, not a photo")
     if not image.is_file():
         raise VinesprayError(f"--image {image}: no such file")
+    from vinespray.io_util import read_bytes
+
+    head = read_bytes(image, what="photo", error=VinesprayError)[:64]
+    kind = IMAGE_TYPES[image.suffix.lower()]
+    if not _looks_like(head, kind):
+        name = kind.split("/")[1].split("+")[0].upper()
+        raise VinesprayError(
+            f"--image {image}: not {'an' if name == 'SVG' else 'a'} {name} image (its first "
+            "bytes are not one's); the browser could not show it"
+        )
     return Background(kind="image", image=image.resolve(), name=image.name)
+
+
+#: the first bytes of each image type the page shows
+_SIGNATURES = {
+    "image/png": (b"\x89PNG\r\n\x1a\n",),
+    "image/jpeg": (b"\xff\xd8\xff",),
+    "image/gif": (b"GIF87a", b"GIF89a"),
+    "image/bmp": (b"BM",),
+}
+
+
+def _looks_like(head: bytes, kind: str) -> bool:
+    """Whether the file's first bytes ``head`` are those of an image of MIME type ``kind``."""
+    if kind == "image/webp":
+        return head[:4] == b"RIFF" and head[8:12] == b"WEBP"
+    if kind == "image/svg+xml":  # text: an XML declaration, a comment or the <svg> element
+        return head.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"<")
+    return head.startswith(_SIGNATURES[kind])
 
 
 def scan(path: str | Path, *, seed: int = 0) -> Background:
