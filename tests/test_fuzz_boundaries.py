@@ -8,6 +8,7 @@ import os
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -218,3 +219,68 @@ def test_the_fuzzed_readers_reach_good_input(tmp_path: Path) -> None:
         b"property float z\nend_header\n1 2 3\n"
     )
     assert read_points(path).tolist() == [[1.0, 2.0, 3.0]]
+
+
+# ------------------------------------------------------------------------- the editor's API
+
+path_texts = st.one_of(
+    st.text(max_size=30),
+    st.lists(
+        st.sampled_from(
+            [
+                "..",
+                ".",
+                "a",
+                "b.yaml",
+                "r.csv",
+                "",
+                "~",
+                "/",
+                "\\",
+                "C:",
+                "%2e%2e",
+                "link",
+                "x\x00y",
+                "a" * 300,
+            ]
+        ),
+        max_size=5,
+    ).map("/".join),
+)
+bodies = st.one_of(
+    st.none(),
+    json_values,
+    st.fixed_dictionaries({"path": path_texts | json_values}),
+    st.fixed_dictionaries({"out": path_texts | json_values}),
+)
+
+
+@FUZZ
+@given(call=st.sampled_from(["/api/open", "/api/save", "/api/simulate"]), body=bodies)
+def test_fuzzed_editor_calls_answer_one_line_and_stay_in_the_folder(
+    tmp_path_factory: pytest.TempPathFactory, call: str, body: object
+) -> None:
+    from starlette.testclient import TestClient
+
+    from vinespray.row.io import load_row
+    from vinespray.web.app import create_app
+    from vinespray.web.jobs import Jobs
+    from vinespray.web.session import EditorSession
+
+    base = tmp_path_factory.mktemp("fuzz")
+    root = base / "work"
+    root.mkdir()
+    data = Path(__file__).resolve().with_name("data") / "short_row.yaml"
+    (root / "b.yaml").write_bytes(data.read_bytes())
+    (root / "link").symlink_to(base)  # a link out of the folder
+    session = EditorSession(root, row=load_row(root / "b.yaml"), path=root / "b.yaml")
+    jobs = Jobs(runner=lambda *args: {"finished": True})
+    app = create_app(session, token="t", runs_dir=base / "runs", jobs=jobs)
+    client = TestClient(app, headers={"Authorization": "Bearer t"}, raise_server_exceptions=False)
+    res = client.post(call, content=json.dumps(body))
+    assert res.status_code in (200, 400, 403, 404, 422), res.text
+    if res.status_code != 200:
+        message = res.json()["error"]
+        assert isinstance(message, str) and "\n" not in message
+    outside = sorted(p.name for p in base.iterdir())
+    assert outside in (["work"], ["runs", "work"]), outside  # nothing written beside the folder

@@ -106,6 +106,26 @@ def test_an_output_that_cannot_be_written_is_one_line_at_once(
     assert "cannot write" in line and "afile" in line
 
 
+@pytest.mark.parametrize("kind", ["too long", "link loop"])
+def test_an_output_name_the_file_system_refuses_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str
+) -> None:
+    """A 300-character --out (or a link to itself) was an internal error: 'OSError: [Errno 36]
+    File name too long' (run, report, detect; a 500 from the editor's simulate)."""
+    if kind == "too long":
+        name = "a" * 300
+    else:
+        name = "loop"
+        for link in ("loop", "loop.yaml"):
+            (tmp_path / link).symlink_to(link)
+    for command in (
+        ["report", DATA, "--out", tmp_path / name, "-q"],
+        ["detect", DATA / "short_row.yaml", "--out", tmp_path / f"{name}.yaml"],
+    ):
+        code, _, err = run_cli(command, capsys)
+        assert code == 2 and "cannot write" in one_error(err)
+
+
 def test_detect_writes_nothing_when_its_figure_cannot_be_written(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -56,6 +56,12 @@ def check_writable(path: str | os.PathLike[str]) -> None:
         raise OutputError(f"{path}: cannot write in {folder}: {exc.strerror or exc}") from None
     os.close(fd)
     os.unlink(probe)
+    try:
+        os.stat(target)
+    except FileNotFoundError:
+        pass
+    except OSError as exc:  # a name too long, a loop of links, ...
+        raise _cannot_write(path, exc) from None
 
 
 def _umask() -> int:

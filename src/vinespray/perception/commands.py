@@ -110,13 +110,12 @@ def cmd_detect(args: argparse.Namespace) -> int:
     if out.suffix.lower() not in (".yaml", ".yml", ".csv"):
         raise VinesprayError(f"--out {out}: expected a .yaml or .csv row file")
     for flag, given in (("--out", out), ("--figure", args.figure)):
-        if given and Path(given).is_dir():
-            raise VinesprayError(f"{flag} {given}: is a folder, expected a file name")
+        if given:  # before anything is written: all of them or none
+            check_writable(given)
+            if Path(given).is_dir():
+                raise VinesprayError(f"{flag} {given}: is a folder, expected a file name")
     if args.figure and Path(args.figure).suffix.lower() != ".png":
         raise VinesprayError(f"--figure {args.figure}: expected a .png file name (it is a PNG)")
-    for given in (out, args.figure):  # before anything is written: all of them or none
-        if given:
-            check_writable(given)
     points = read_cloud(args.scan, transform=args.transform)
     name = args.name or Path(args.scan).stem
     detection = detect_row(points, min_gap=args.min_gap, name=name)
