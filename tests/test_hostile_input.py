@@ -126,6 +126,29 @@ def test_an_output_name_the_file_system_refuses_is_one_line(
         assert code == 2 and "cannot write" in one_error(err)
 
 
+@pytest.mark.parametrize("kind", ["too long", "link loop"])
+def test_an_input_name_the_file_system_refuses_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], kind: str
+) -> None:
+    """A 300-character row, cloud or log name was an internal error ('OSError: [Errno 36]
+    File name too long', from pathlib's is_dir) for validate, run --truth, detect and report;
+    a log folder that is a link to itself was 'no such folder'."""
+    stem = "a" * 300 if kind == "too long" else "loop"
+    reason = "File name too long" if kind == "too long" else "Too many levels of symbolic links"
+    for suffix in ("", ".yaml", ".ply"):
+        if kind == "link loop":
+            (tmp_path / f"{stem}{suffix}").symlink_to(f"{stem}{suffix}")
+    row, cloud, log = (tmp_path / f"{stem}{s}" for s in (".yaml", ".ply", ""))
+    for command in (
+        ["validate", row],
+        ["run", DATA / "short_row.yaml", "--truth", row, "--out", tmp_path / "o", "-q"],
+        ["detect", cloud, "--out", tmp_path / "r.yaml"],
+        ["report", log, "--out", tmp_path / "o", "-q"],
+    ):
+        code, _, err = run_cli(command, capsys)
+        assert code == 2 and f": cannot read: {reason}" in one_error(err), command
+
+
 def test_detect_writes_nothing_when_its_figure_cannot_be_written(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

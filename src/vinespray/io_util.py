@@ -8,6 +8,7 @@ import json
 import logging
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -237,6 +238,19 @@ def _unreadable(
     if isinstance(exc, IsADirectoryError):
         return error(f"{source}: {folder or f'is a folder, not a {what}'}")
     return error(f"{source}: cannot read: {exc.strerror or exc}")
+
+
+def path_kind(path: str | os.PathLike[str], *, what: str, error: type[Exception]) -> str:
+    """``"missing"``, ``"folder"`` or ``"file"`` for an input ``path``; a path the system cannot
+    look at (a name too long, a loop of links, no permission) raises ``error`` with one line
+    naming it as ``what`` (pathlib's ``is_dir`` raises the OSError itself, or says False)."""
+    try:
+        mode = os.stat(path).st_mode
+    except (FileNotFoundError, NotADirectoryError):
+        return "missing"
+    except OSError as exc:
+        raise _unreadable(exc, path, what=what, error=error, folder="") from None
+    return "folder" if stat.S_ISDIR(mode) else "file"
 
 
 def read_bytes(

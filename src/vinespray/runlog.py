@@ -354,12 +354,14 @@ def read_log(log_dir: str | Path) -> RunLog:
     naming the file and the place; a log whose ``finished`` its trajectory does not bear out
     is refused rather than reported as a finished run."""
     from vinespray.assembly import build_run
+    from vinespray.io_util import path_kind
 
     folder = Path(log_dir)
     meta_path = folder / "log.json"
-    if not folder.exists():
+    kind = path_kind(folder, what="run log folder", error=LogError)
+    if kind == "missing":
         raise LogError(f"{folder}: no such folder (expected a run's log folder)")
-    if not folder.is_dir():
+    if kind == "file":
         raise LogError(f"{folder}: is a file, not a run's log folder")
     for name in ("log.json", "config.yaml", "row.yaml", "trajectory.csv"):
         if not (folder / name).is_file():

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vinespray.errors import VinesprayError, squash
-from vinespray.io_util import open_binary, read_text
+from vinespray.io_util import open_binary, path_kind, read_text
 
 log = logging.getLogger(__name__)
 
@@ -337,7 +337,7 @@ def check_points(points: FloatArray, *, source: str) -> None:
 def read_points(path: str | os.PathLike[str]) -> FloatArray:
     """(n, 3) float64 points of a cloud file or scan folder, in the file's own frame, unchecked."""
     source = Path(path)
-    if source.is_dir():
+    if path_kind(source, what="file", error=CloudError) == "folder":
         cloud = source / SCAN_CLOUD
         if not cloud.is_file():
             raise CloudError(f"{source}: is a directory without {SCAN_CLOUD} (not a scan folder)")

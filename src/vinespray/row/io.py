@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from vinespray.errors import RowError, VinesprayError
-from vinespray.io_util import atomic_write, read_text
+from vinespray.io_util import atomic_write, path_kind, read_text
 from vinespray.row.model import (
     Row,
     canopy_y_problem,
@@ -469,7 +469,7 @@ def parse_row_yaml(text: str, *, source: str) -> Row:
 
 def load_row(path: str | os.PathLike[str]) -> Row:
     """Load a row file, YAML (``.yaml``/``.yml``) or CSV (``.csv``) by its suffix."""
-    if Path(path).is_dir():
+    if path_kind(path, what="row file", error=RowError) == "folder":
         raise RowError(f"{path}: is a folder, not a row file")
     kind = _kind(path)
     if kind == "csv":
@@ -484,10 +484,10 @@ def row_draft(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     structure (YAML: segments of equally long lists of finite numbers; CSV: its header and
     numbered points), else None. The readers' own structural passes decide (the geometry checks
     are what is left out)."""
-    if Path(path).is_dir():
-        return None
     suffix = Path(path).suffix.lower()
     try:
+        if path_kind(path, what="row file", error=RowError) == "folder":
+            return None
         if suffix in CSV_SUFFIXES:
             name, _, groups = _csv_groups(_read_text(path), str(path))
             keys = CSV_HEADER[1:]
