@@ -10,6 +10,8 @@ import logging
 import sys
 from typing import Any
 
+log = logging.getLogger(__name__)
+
 EXIT_FAILED_PASS = 1
 
 log = logging.getLogger(__name__)
@@ -114,6 +116,8 @@ def cmd_mission(args: argparse.Namespace) -> int:
         sys.stderr.write(
             f"vinespray: pass {failed['row']}/{failed['side']} failed: {failed['error']}\n"
         )
+    for warning in doc["warnings"]:  # (in report.md too, but "0 refills" must not stand alone)
+        log.warning("%s", warning)
     return 0 if doc["complete"] else EXIT_FAILED_PASS
 
 

@@ -32,7 +32,7 @@ from typing import Any
 
 from vinespray.config import RunConfig, config_to_yaml
 from vinespray.errors import VinesprayError
-from vinespray.io_util import atomic_write
+from vinespray.io_util import atomic_write, check_replaceable, make_dirs
 from vinespray.mission.executors import Executor, SerialExecutor
 from vinespray.mission.mission import PassTask, execute, pass_key
 from vinespray.row.model import Row
@@ -228,12 +228,15 @@ def run_tune(
     optuna = import_optuna()
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise TuneError(f"--trials = {trials!r}: expected an integer >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+        raise TuneError(f"--seed = {seed!r}: expected an integer 0 to 2**32 - 1")
     if not rows:
         raise TuneError("tune needs at least one row")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise TuneError(f"--out {out}: is a file, expected a folder")
-    out.mkdir(parents=True, exist_ok=True)
+    check_replaceable(out, kind="tune")  # a study's folder, or a new one: no other output
+    make_dirs(out)
     executor = executor or SerialExecutor()
     base = config or RunConfig()
     if plant is not None:

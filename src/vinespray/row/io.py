@@ -6,7 +6,7 @@ YAML, version 1 (heights [m] above the ground, ``x`` [m] along the row)::
     name: demo-row              # optional, free text
     canopy_y: 0.86              # optional [m]: the canopy's distance from the vehicle's path
     segments:                   # required, at least one, in order along the row
-      - x:     [0.0, 0.6, 1.2]  # strictly increasing, >= 0, at least 2 points
+      - x:     [0.0, 0.6, 1.2]  # strictly increasing, >= 0, <= 10 000, at least 2 points
         lower: [0.5, 0.45, 0.5] # lower foliage boundary, >= 0
         upper: [1.2, 1.45, 1.3] # upper foliage boundary, > lower at every point
 
@@ -35,7 +35,7 @@ import numpy as np
 import yaml
 
 from vinespray.errors import RowError, VinesprayError
-from vinespray.io_util import atomic_write, read_text
+from vinespray.io_util import atomic_write, path_kind, read_text
 from vinespray.row.model import (
     Row,
     canopy_y_problem,
@@ -58,6 +58,8 @@ _MAX_REPR = 60
 # ASCII decimal numbers only: no "nan", "inf", underscores or non-ASCII digits.
 _CSV_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _CSV_INDEX = re.compile(r"[0-9]+")
+# lines end in LF, CRLF or a lone CR (an old Mac's files; YAML reads those too)
+_LINE_BREAK = re.compile(r"\r\n|\r|\n")
 
 
 def show(value: Any) -> str:
@@ -318,8 +320,7 @@ def _csv_groups(
     header_seen = False
     # per segment: its points and the file line of each
     groups: list[tuple[list[list[float]], list[int]]] = []
-    for number, raw in enumerate(text.split("\n"), start=1):
-        line = raw.removesuffix("\r")
+    for number, line in enumerate(_LINE_BREAK.split(text), start=1):
         stripped = line.strip()
         at = f"{source}: line {number}"
         if not stripped:
@@ -468,7 +469,7 @@ def parse_row_yaml(text: str, *, source: str) -> Row:
 
 def load_row(path: str | os.PathLike[str]) -> Row:
     """Load a row file, YAML (``.yaml``/``.yml``) or CSV (``.csv``) by its suffix."""
-    if Path(path).is_dir():
+    if path_kind(path, what="row file", error=RowError) == "folder":
         raise RowError(f"{path}: is a folder, not a row file")
     kind = _kind(path)
     if kind == "csv":
@@ -483,10 +484,10 @@ def row_draft(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     structure (YAML: segments of equally long lists of finite numbers; CSV: its header and
     numbered points), else None. The readers' own structural passes decide (the geometry checks
     are what is left out)."""
-    if Path(path).is_dir():
-        return None
     suffix = Path(path).suffix.lower()
     try:
+        if path_kind(path, what="row file", error=RowError) == "folder":
+            return None
         if suffix in CSV_SUFFIXES:
             name, _, groups = _csv_groups(_read_text(path), str(path))
             keys = CSV_HEADER[1:]
