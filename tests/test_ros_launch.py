@@ -26,6 +26,7 @@ class _FakeParent:
     started: ClassVar[list[tuple[str, list[str]]]] = []
     code: ClassVar[int] = 0
     robot_code: ClassVar[int | None] = None  # sim.launch's robot node fails with this first
+    after_robot: ClassVar[bool] = False  # and then the controller ends (with ``code``)
 
     def __init__(self, uuid: str, files: list[tuple[str, list[str]]], **kw: Any) -> None:
         self.files, self.listeners = files, kw["process_listeners"]
@@ -38,7 +39,7 @@ class _FakeParent:
             listener.process_died("sim_robot-1", 0)  # not a controller: the launch goes on
             if _FakeParent.robot_code is not None:
                 listener.process_died("robot-1", _FakeParent.robot_code)
-                if _FakeParent.robot_code != 0:
+                if _FakeParent.robot_code != 0 and not _FakeParent.after_robot:
                     continue  # the controller would wait for its state for ever
             listener.process_died(f"{node}-2", _FakeParent.code)
 
@@ -67,6 +68,7 @@ def fake_roslaunch(monkeypatch: pytest.MonkeyPatch) -> type[_FakeParent]:
     for var in ("ROS_PACKAGE_PATH", "VINESPRAY_PYTHON"):
         monkeypatch.setenv(var, "")
     _FakeParent.started, _FakeParent.code, _FakeParent.robot_code = [], 0, None
+    _FakeParent.after_robot = False
     return _FakeParent
 
 
@@ -287,7 +289,11 @@ ROBOT_LAUNCH = """<launch>
         ),
         (["speed:=0", "step_by_step:=true"], None),
         (["second:=false"], None),  # the node that would be too fast is not started
-        (["speed:=fast"], None),  # not a number: the robot node says so
+        (
+            ["speed:=fast"],  # not a number: the robot node's own settings say so, before it starts
+            "robots.launch: the robot node's parameter ~real_time_factor = 'fast': expected a"
+            " number (set by speed:=fast)",
+        ),
     ],
 )
 def test_the_launch_checks_the_robot_nodes_own_rule_on_what_the_file_gives_them(
@@ -363,15 +369,32 @@ def test_good_node_settings_reach_roslaunch(monkeypatch: pytest.MonkeyPatch) -> 
 
 
 def test_a_simulated_robot_that_dies_ends_the_launch(
-    fake_roslaunch: type[_FakeParent], capsys: pytest.CaptureFixture[str]
+    fake_roslaunch: type[_FakeParent],
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    """The controller would wait for the robot's first state for ever: the launch ends with
-    exit 1 and a line naming the robot node and its code."""
+    """A controller that never had the robot's state would wait for it for ever: the launch
+    gives it ``ROBOT_GRACE_S`` to end by itself (with exit_when_done it stops and exits 3),
+    then ends with exit 1 and a line naming the robot node and its code."""
+    monkeypatch.setattr(cli, "ROBOT_GRACE_S", 0.3)
     fake_roslaunch.robot_code = 1
     assert cli.launch(["sim.launch", f"row:={SHORT_ROW}"]) == cli.EXIT_ROBOT_DIED == 1
     assert capsys.readouterr().err.splitlines() == [
-        "vinespray-ros: the simulated robot (robot) died with code 1 before the controller ended"
-        " (its output above says why); the launch is shut down"
+        "vinespray-ros: the simulated robot (robot) died with code 1 and the controller did not"
+        " end within 0.3 s (the robot's output above says why); the launch is shut down"
     ]
-    fake_roslaunch.robot_code = 0  # a robot that ends cleanly (its ~max_duration): goes on
+    fake_roslaunch.after_robot, fake_roslaunch.code = True, 3  # the controller's own stop
+    assert cli.launch(["sim.launch", f"row:={SHORT_ROW}"]) == 3
+    fake_roslaunch.robot_code, fake_roslaunch.code = 0, 0  # a robot that ends cleanly: goes on
     assert cli.launch(["sim.launch", f"row:={SHORT_ROW}"]) == 0
+
+
+@pytest.mark.parametrize(
+    "text", ["1", "0", "1.0", "-2", "1e3", "1_000", "1.5e-3", "true", "False", "TRUE", " true",
+             "yes", "", "wheels", "nan", "0x10", "07", "inf", "1.", ".5"],
+)  # fmt: skip
+def test_launch_values_are_typed_as_roslaunch_types_them(text: str) -> None:
+    loader = pytest.importorskip("roslaunch.loader", reason="compared with ROS 1's roslaunch")
+    want = loader.convert_value(text, "auto")
+    got = cli.launch_value(text)
+    assert type(got) is type(want) and (got == want or (got != got and want != want)), (got, want)

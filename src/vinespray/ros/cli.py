@@ -289,15 +289,28 @@ def _check_real_time_factor(file: LaunchFile, values: dict[str, str]) -> None:
         )
 
 
+def launch_value(text: str) -> bool | int | float | str:
+    """A ``<param value=...>`` typed as roslaunch types a parameter without ``type=``
+    (``roslaunch.loader.convert_value(text, "auto")``): a float when it has a dot, an int when
+    it reads as one (no underscores), true/false in any case a bool, else the string. Written
+    here rather than imported so that the launch check is the same with and without ROS's
+    Python packages; ``tests/test_ros_launch.py`` compares it with roslaunch's."""
+    try:
+        if "." in text:
+            return float(text)
+        if "_" not in text:
+            return int(text)
+    except ValueError:
+        pass
+    word = text.lower()
+    return word == "true" if word in ("true", "false") else text
+
+
 def _check_node_settings(file: LaunchFile, values: dict[str, str]) -> None:
     """Each vinespray node the launch starts gets its settings built from the parameters the
     launch file gives it (``$(arg ...)`` substituted and typed as roslaunch does), so that a bad
     one (``plant:=wheels``) fails before anything starts, naming the launch argument: a robot
     node that died of it would leave the controller waiting for its first state for ever."""
-    try:
-        from roslaunch.loader import convert_value
-    except ImportError:
-        return  # no ROS here: the launch itself says so
     from vinespray.ros.settings import ControllerNodeSettings, SimNodeSettings, from_params
 
     kinds: dict[str, type[Any]] = {"sim": SimNodeSettings, "controller": ControllerNodeSettings}
@@ -307,7 +320,7 @@ def _check_node_settings(file: LaunchFile, values: dict[str, str]) -> None:
         texts = {field: _substituted(text, file, values) for field, text in node.params.items()}
         if None in texts.values():
             continue  # a substitution only roslaunch can make: the node checks its settings
-        params = {field: convert_value(text, "auto") for field, text in texts.items() if text}
+        params = {field: launch_value(text) for field, text in texts.items() if text}
         try:
             from_params(kinds[node.kind], params)
         except VinesprayError as exc:
@@ -350,8 +363,13 @@ def launch(args: Sequence[str]) -> int:
     return _run_roslaunch(file, [f"{k}:={v}" for k, v in values.items()])
 
 
-#: exit code of a launch whose simulated robot node failed before the controller ended
+#: exit code of a launch whose simulated robot node failed and whose controller did not end
+#: within :data:`ROBOT_GRACE_S` after it
 EXIT_ROBOT_DIED = 1
+#: [s] wall time a controller gets to end by itself after the simulated robot failed (with
+#: ``exit_when_done`` it stops on stale feedback and exits 3 within about 4 s); a controller
+#: that never had a state from the robot would otherwise wait for one for ever
+ROBOT_GRACE_S = 10.0
 
 
 def _run_roslaunch(file: LaunchFile, argv: list[str]) -> int:
@@ -373,7 +391,7 @@ def _run_roslaunch(file: LaunchFile, argv: list[str]) -> int:
     path, controllers = file.path, file.controllers
     robots = tuple(n.name for n in file.nodes if n.kind == "sim")
     ended: list[int] = []
-    died: list[tuple[str, int]] = []  # a simulated robot that failed: (node, exit code)
+    died: list[tuple[str, int, float]] = []  # a failed simulated robot: node, exit code, when
 
     class _Listener(roslaunch.pmon.ProcessListener):
         def process_died(self, process_name: str, exit_code: int | None) -> None:
@@ -381,7 +399,7 @@ def _run_roslaunch(file: LaunchFile, argv: list[str]) -> int:
             if node in controllers:
                 ended.append(code)
             elif node in robots and code != 0:
-                died.append((node, code))
+                died.append((node, code, time.monotonic()))
 
     try:
         uuid = roslaunch.rlutil.get_or_generate_uuid(None, False)
@@ -393,16 +411,19 @@ def _run_roslaunch(file: LaunchFile, argv: list[str]) -> int:
     except roslaunch.core.RLException as exc:  # a broken launch file, a master it cannot reach
         raise VinesprayError(f"roslaunch {path.name}: {exc}") from None
     try:
-        while not ended and not died and not parent.runner.pm.is_shutdown:
+        while not ended and not parent.runner.pm.is_shutdown:
+            if died and time.monotonic() - died[0][2] > ROBOT_GRACE_S:
+                break
             parent.spin_once()
             time.sleep(0.05)
     finally:
         parent.shutdown()
     if died and not ended:  # the controller would wait for the robot's state for ever
-        node, code = died[0]
+        node, code, _ = died[0]
         sys.stderr.write(
-            f"vinespray-ros: the simulated robot ({node}) died with code {code} before the"
-            " controller ended (its output above says why); the launch is shut down\n"
+            f"vinespray-ros: the simulated robot ({node}) died with code {code} and the"
+            f" controller did not end within {ROBOT_GRACE_S:g} s (the robot's output above says"
+            " why); the launch is shut down\n"
         )
         return EXIT_ROBOT_DIED
     if ended:

@@ -7,6 +7,7 @@ names it (``~lockstep_timeout = 'x': expected a number``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -21,7 +22,14 @@ T = TypeVar("T")
 
 def from_params(cls: type[T], params: Mapping[str, Any]) -> T:
     """Settings ``cls`` from a node's private parameters; errors name the parameter
-    (``parameter ~plant = 'wheels': expected one of ...``)."""
+    (``parameter ~plant = 'wheels': expected one of ...``). A yes/no setting also takes 1 and 0,
+    as roslaunch's ``if=`` and its ``type="bool"`` do (``lockstep:=1`` gives the parameter the
+    integer 1)."""
+    flags = {f.name for f in dataclasses.fields(cls) if f.type in (bool, "bool")}  # type: ignore[arg-type]
+    params = {
+        k: bool(v) if k in flags and type(v) is int and v in (0, 1) else v
+        for k, v in params.items()
+    }
     try:
         return from_mapping(cls, params)
     except ConfigError as exc:
