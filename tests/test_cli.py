@@ -216,4 +216,44 @@ def test_a_run_that_did_not_finish_never_exits_0(tmp_path: Path) -> None:
     assert json.loads((out / "metrics.json").read_text(encoding="utf-8"))["finished"] is False
     again = _run_cli("report", str(out), "--out", str(tmp_path / "again"), "-q")
     assert again.returncode == 1, again.stderr
-    assert "NOT finished" in again.stdout
+    assert "NOT finished" in again.stdout and "did not finish" in again.stderr
+
+
+def test_python_m_vinespray_is_the_command() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "vinespray", "--version"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert proc.returncode == 0 and proc.stdout.startswith("vinespray "), proc.stderr
+
+
+def test_figure5_refuses_another_commands_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = tmp_path / "my_run"
+    run.mkdir()
+    (run / "metrics.json").write_text("{}", encoding="utf-8")  # a run's folder (its marker)
+    assert main(["figure5", "--out", str(run)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "'vinespray run'" in err[0] and "figure5" in err[0], err
+    assert sorted(p.name for p in run.iterdir()) == ["metrics.json"]
+
+
+@pytest.mark.parametrize(
+    ("section", "value", "needle"),
+    [
+        ("sim: {seed: -1}", -1, "sim.seed = -1: expected an integer from 0 to 2**32 - 1"),
+        ("sim: {seed: 4294967296}", 2**32, "sim.seed = 4294967296"),
+        ("mpc: {horizon: 100000000}", 10**8, "mpc.horizon = 100000000: expected 1 to 2000"),
+    ],
+)
+def test_settings_out_of_range_are_refused_when_read(
+    tmp_path: Path, section: str, value: int, needle: str
+) -> None:
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(section + "\n", encoding="utf-8")
+    line = _one_line_error(_run_cli("config", "--check", str(cfg)))
+    assert needle in line, line

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from vinespray.experiments.figure5 import figure5_cases, figure5_reference
+from vinespray.io_util import MANIFEST
 from vinespray.report.figure5 import PNG_NAME, TABLE_NAME, write_figure5
 
 
@@ -52,4 +53,8 @@ def test_write_figure5(tmp_path: Path, cases) -> None:
     assert png.startswith(b"\x89PNG\r\n\x1a\n") and len(png) > 20_000
     table = paths[1].read_text()
     assert "| w_aBx | 800 | 80 | 8 |" in table
-    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted([PNG_NAME, TABLE_NAME])
+    written = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert written == sorted([PNG_NAME, TABLE_NAME, MANIFEST])  # (its own output folder)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+    again = write_figure5(tmp_path / "out", cases=cases)  # an earlier figure5 is replaced
+    assert again == paths and again[1].read_text() == table

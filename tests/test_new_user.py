@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 import yaml
 
-from vinespray.cli import main, run_problems
+from vinespray.cli import main
 from vinespray.config import (
     AUTO,
     DERIVED,
@@ -24,6 +24,7 @@ from vinespray.config import (
     preset_config,
 )
 from vinespray.errors import ConfigError, RowError
+from vinespray.evaluation import run_problems
 from vinespray.reference import ReferenceConfig
 from vinespray.row.io import load_row
 from vinespray.spray import NozzleConfig

@@ -577,10 +577,21 @@ def test_simulate_failure_is_reported(folder: Path) -> None:
         progress(0.5)
         raise RuntimeError("solver\nexploded")
 
-    def unfinished(row: Row, config: RunConfig, out: Path, progress: Any) -> dict[str, Any]:
-        return {"finished": False, "duration_s": 1.0}
+    def metrics(*, finished: bool, coverage: float) -> dict[str, Any]:
+        tracking = {"vs_reference": {"rms": {"total": 1.0}}}
+        return {"finished": finished, "tracking_mm": tracking, "spray": {"coverage": coverage}}
 
-    for runner, error in ((broken, "RuntimeError: solver exploded"), (unfinished, "stopped")):
+    def unfinished(row: Row, config: RunConfig, out: Path, progress: Any) -> dict[str, Any]:
+        return metrics(finished=False, coverage=0.99)
+
+    def weak(row: Row, config: RunConfig, out: Path, progress: Any) -> dict[str, Any]:
+        return metrics(finished=True, coverage=0.5)  # finished, but it went wrong
+
+    for runner, error in (
+        (broken, "RuntimeError: solver exploded"),
+        (unfinished, "the controller did not finish the row"),
+        (weak, "coverage 50.0 % is under 90 %: likely reference.spray_width too wide"),
+    ):
         client = _client(folder, jobs=Jobs(runner=runner))
         job_id = client.post("/api/simulate").json()["id"]
         for _ in range(100):

@@ -35,7 +35,8 @@ log = logging.getLogger("vinespray")
 
 EXIT_BAD_INPUT = 2
 EXIT_INTERNAL = 1
-EXIT_RUN_FAILED = 1  # the run did not finish, or (with --strict) went wrong (run_problems)
+EXIT_RUN_FAILED = 1  # the run did not finish, or (with --strict) went wrong
+# (vinespray.evaluation.run_problems)
 
 #: modules that add their own sub-commands: each has ``register(subparsers)``, which adds its
 #: parsers with ``set_defaults(func=handler)``, ``handler(args) -> exit code``; they import
@@ -140,39 +141,6 @@ def _warn_row(row: Row, config: RunConfig) -> None:
         log.warning("%s", warning)
 
 
-#: a run whose coverage falls below this, or whose spray frame is farther than this from its
-#: reference (RMS), has gone wrong: it ends with a warning (and exit 1 with --strict)
-COVERAGE_MIN = 0.90
-REFERENCE_RMS_MAX_MM = 20.0
-
-
-def run_problems(metrics: dict[str, Any], config: RunConfig) -> list[str]:
-    """What went wrong in a run, each with its likely cause (empty for a good run)."""
-    problems = []
-    if not metrics["finished"]:
-        problems.append("the controller did not finish the row (see the status in report.md)")
-    ref_rms = metrics["tracking_mm"]["vs_reference"]["rms"]["total"]
-    if ref_rms > REFERENCE_RMS_MAX_MM:
-        mpc = config.mpc
-        problems.append(
-            f"the spray frame was {ref_rms:.0f} mm RMS off its reference (more than "
-            f"{REFERENCE_RMS_MAX_MM:g}): the MPC cannot follow it; likely mpc.horizon = "
-            f"{mpc.horizon} too short, reference.speed = {config.reference.speed:g} m/s too fast "
-            "for mpc.u_max, or the tracking weight mpc.w_track too low"
-        )
-    spray = metrics.get("spray")
-    if spray is not None and spray["coverage"] < COVERAGE_MIN:
-        head = f"coverage {100 * spray['coverage']:.1f} % is under {100 * COVERAGE_MIN:.0f} %"
-        if not metrics["finished"]:
-            problems.append(f"{head}: the row was not sprayed to its end (above)")
-        else:
-            causes = ["reference.spray_width too wide for the nozzle", "offsets too large"]
-            if ref_rms > REFERENCE_RMS_MAX_MM:
-                causes.append("the tracking problem above")
-            problems.append(f"{head}: likely {', '.join(causes[:-1])} or {causes[-1]}")
-    return problems
-
-
 def _summary(name: str, metrics: dict[str, Any], out: str) -> str:
     spray = metrics.get("spray", {})
     ref = metrics["tracking_mm"]["vs_reference"]["rms"]["total"]
@@ -231,6 +199,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         progress.close()
     print(_summary(name, metrics, args.out))
+    from vinespray.evaluation import run_problems
+
     problems = run_problems(metrics, config)
     for problem in problems:
         log.warning("%s", problem)
@@ -253,7 +223,12 @@ def cmd_report(args: argparse.Namespace) -> int:
     finally:
         progress.close()
     print(_summary(name, metrics, args.out))
-    return _exit_code(metrics, [], strict=False)
+    from vinespray.evaluation import run_problems
+
+    problems = run_problems(metrics, run.config)
+    for problem in problems:
+        log.warning("%s", problem)
+    return _exit_code(metrics, problems, strict=args.strict)
 
 
 def _exit_code(metrics: dict[str, Any], problems: list[str], *, strict: bool) -> int:
@@ -349,6 +324,14 @@ def build_parser() -> argparse.ArgumentParser:
             "file names its own ('preset:' in it)",
         )
 
+    def with_strict(p: argparse.ArgumentParser) -> None:
+        p.add_argument(
+            "--strict",
+            action="store_true",
+            help="exit 1 also when the finished run went wrong (coverage < 90 %%, off its "
+            "reference); a run that did not finish always exits 1",
+        )
+
     def with_row(p: argparse.ArgumentParser) -> None:
         p.add_argument("row", help="row description (.yaml or .csv)")
         p.add_argument("--config", help="run configuration (YAML); default: built-in defaults")
@@ -376,12 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="ROW",
         help="measure the spray on this canopy (the true one) instead of the sprayed row",
     )
-    p.add_argument(
-        "--strict",
-        action="store_true",
-        help="exit 1 also when the finished run went wrong (coverage < 90 %%, off its reference); "
-        "a run that did not finish always exits 1",
-    )
+    with_strict(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
 
@@ -390,6 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("log_dir", help="folder with log.json, trajectory.csv, config.yaml, row.yaml")
     p.add_argument("--out", required=True, help="output directory")
+    with_strict(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_report)
 

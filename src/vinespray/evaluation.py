@@ -1,7 +1,8 @@
 """The numbers that judge a run, as written to ``metrics.json``: tracking, speeds, limits,
 safety (:func:`run_metrics`), and the deposit with its spray and agronomic metrics
-(:func:`spray_deposit`, :func:`evaluate`). The report, the comparison, missions and tuning all
-judge runs here.
+(:func:`spray_deposit`, :func:`evaluate`), and what went wrong in a run (:func:`run_problems`:
+the command line's warnings and exit code, the editor's job state). The report, the comparison,
+missions and tuning all judge runs here.
 
 Tracking is evaluated while the controller runs the row (reference time within the reference,
 status running or degraded), on the spray position measured as the controller sees it (encoders
@@ -20,7 +21,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,6 +31,9 @@ from vinespray.robot.model import template_limits
 from vinespray.row.model import Row
 from vinespray.runlog import LogError, RunLog
 from vinespray.spray import Deposit, agronomic_metrics, deposit, spray_metrics
+
+if TYPE_CHECKING:
+    from vinespray.config import RunConfig
 
 log = logging.getLogger(__name__)
 
@@ -313,3 +317,36 @@ def evaluate(run: RunLog, *, truth: Row | None = None) -> tuple[dict[str, Any], 
         "not_finite_spans_s": [[float(t[a]), float(t[b])] for a, b in spans[:MAX_SPANS]],
     }
     return metrics, dep
+
+
+#: a run whose coverage falls below this, or whose spray frame is farther than this from its
+#: reference (RMS), has gone wrong: it ends with a warning (and exit 1 with --strict)
+COVERAGE_MIN = 0.90
+REFERENCE_RMS_MAX_MM = 20.0
+
+
+def run_problems(metrics: dict[str, Any], config: RunConfig) -> list[str]:
+    """What went wrong in a run, each with its likely cause (empty for a good run)."""
+    problems = []
+    if not metrics["finished"]:
+        problems.append("the controller did not finish the row (see the status in report.md)")
+    ref_rms = metrics["tracking_mm"]["vs_reference"]["rms"]["total"]
+    if ref_rms > REFERENCE_RMS_MAX_MM:
+        mpc = config.mpc
+        problems.append(
+            f"the spray frame was {ref_rms:.0f} mm RMS off its reference (more than "
+            f"{REFERENCE_RMS_MAX_MM:g}): the MPC cannot follow it; likely mpc.horizon = "
+            f"{mpc.horizon} too short, reference.speed = {config.reference.speed:g} m/s too fast "
+            "for mpc.u_max, or the tracking weight mpc.w_track too low"
+        )
+    spray = metrics.get("spray")
+    if spray is not None and spray["coverage"] < COVERAGE_MIN:
+        head = f"coverage {100 * spray['coverage']:.1f} % is under {100 * COVERAGE_MIN:.0f} %"
+        if not metrics["finished"]:
+            problems.append(f"{head}: the row was not sprayed to its end (above)")
+        else:
+            causes = ["reference.spray_width too wide for the nozzle", "offsets too large"]
+            if ref_rms > REFERENCE_RMS_MAX_MM:
+                causes.append("the tracking problem above")
+            problems.append(f"{head}: likely {', '.join(causes[:-1])} or {causes[-1]}")
+    return problems

@@ -48,6 +48,11 @@ def _check_vector(name: str, values: tuple[float, ...], size: int) -> None:
         )
 
 
+MAX_HORIZON = 2000
+"""Longest MPC horizon [steps]: the condensed QP grows as N^2 (N = 400 already takes about 4 ms a
+solve, ``benchmarks/bench_mpc.py``); a longer one is almost surely a typo."""
+
+
 @dataclass(frozen=True)
 class MPCConfig:
     """Task-space MPC settings. Defaults are the paper's experiments (section 3).
@@ -91,7 +96,7 @@ class MPCConfig:
     def __post_init__(self) -> None:
         h = self.horizon
         require(isinstance(h, int) and not isinstance(h, bool), "horizon", h, "expected an integer")
-        require(h >= 1, "horizon", h, "must be >= 1")
+        require(1 <= h <= MAX_HORIZON, "horizon", h, f"expected 1 to {MAX_HORIZON} steps")
         m = self.max_iter
         require(
             isinstance(m, int) and not isinstance(m, bool) and m >= 1,

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from vinespray.experiments.figure5 import LABELS, Figure5Case, figure5_cases
-from vinespray.io_util import atomic_write
+from vinespray.io_util import atomic_directory, check_replaceable
 
 PNG_NAME = "figure5.png"
 TABLE_NAME = "figure5_table1.md"
@@ -100,11 +100,13 @@ def plot_figure5(cases: dict[str, Figure5Case], path: Path) -> Path:
 
 def write_figure5(out_dir: Path, *, cases: dict[str, Figure5Case] | None = None) -> list[Path]:
     """Write ``figure5.png`` and ``figure5_table1.md`` into ``out_dir`` (computing the cases
-    with :func:`figure5_cases` unless given)."""
+    with :func:`figure5_cases` unless given), a folder of its own: absent, empty or an earlier
+    figure5 output (:func:`vinespray.io_util.atomic_directory`; another command's output is
+    refused before the cases are computed)."""
     out = Path(out_dir)
+    check_replaceable(out, kind="figure5")
     cases = figure5_cases() if cases is None else cases
-    png = plot_figure5(cases, out / PNG_NAME)
-    table = out / TABLE_NAME
-    with atomic_write(table) as fh:
-        fh.write(table1_markdown(cases))
-    return [png, table]
+    with atomic_directory(out, kind="figure5") as tmp:
+        plot_figure5(cases, tmp / PNG_NAME)
+        (tmp / TABLE_NAME).write_text(table1_markdown(cases), encoding="utf-8")
+    return [out / PNG_NAME, out / TABLE_NAME]

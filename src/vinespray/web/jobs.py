@@ -18,6 +18,7 @@ from typing import Any
 
 from vinespray.config import RunConfig
 from vinespray.errors import VinesprayError, one_line
+from vinespray.evaluation import run_problems
 from vinespray.row.model import Row
 
 log = logging.getLogger(__name__)
@@ -134,11 +135,9 @@ class Jobs:
             job.figures = sorted((p.name for p in job.out_dir.glob("*.png")), key=_figure_rank)
             job.metrics = metrics
             job.progress = 1.0
-            if metrics.get("finished") is False:  # a run that went wrong never reads as done
-                job.error = "the run stopped before the end of the row (see its metrics)"
-                job.state = "failed"
-            else:
-                job.state = "done"
+            problems = run_problems(metrics, config)  # a run that went wrong never reads done
+            job.error = "; ".join(problems) if problems else None
+            job.state = "failed" if problems else "done"
         except Exception as exc:  # any failure is the job's state, shown as one line
             log.exception("simulation %s failed", job.id)
             job.error = one_line(exc)

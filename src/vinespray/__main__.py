@@ -1,0 +1,7 @@
+"""``python -m vinespray``: the ``vinespray`` command."""
+
+import sys
+
+from vinespray.cli import main
+
+sys.exit(main())
