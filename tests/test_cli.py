@@ -248,6 +248,15 @@ def test_figure5_refuses_another_commands_folder(
         ("sim: {seed: -1}", -1, "sim.seed = -1: expected an integer from 0 to 2**32 - 1"),
         ("sim: {seed: 4294967296}", 2**32, "sim.seed = 4294967296"),
         ("mpc: {horizon: 100000000}", 10**8, "mpc.horizon = 100000000: expected 1 to 2000"),
+        ("reference: {speed: 1.0e-300}", 0, "reference.speed = 1e-300: must be >= 0.001 m/s"),
+        ("reference: {accel_z: 0.0001}", 0, "reference.accel_z = 0.0001: must be >= 0.001 m/s^2"),
+        (
+            "dose: {l_per_ha_lwa: 1.0e308}",
+            0,
+            "dose.l_per_ha_lwa = 1e+308: the nozzle (0.2 L/min, strokes 0.146 m apart) would lay"
+            " it only at 2.3e-306 m/s (less than 0.001); a dose that high needs a larger"
+            " nozzle.flow_l_per_min",
+        ),
     ],
 )
 def test_settings_out_of_range_are_refused_when_read(

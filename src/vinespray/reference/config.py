@@ -48,6 +48,21 @@ this margin the spray frame stays under the cap."""
 AUTO_FIELDS = (*PLAIN_DEFAULTS, "boundary_speed")
 
 
+#: speeds [m/s] and accelerations [m/s^2] of the reference, each at least :data:`MIN_RATE`
+RATES = (
+    "speed",
+    "max_speed",
+    "boundary_speed",
+    "speed_x",
+    "speed_z",
+    "accel_x",
+    "accel_z",
+    "base_speed",
+    "base_accel",
+)
+MIN_RATE = 1e-3
+
+
 @dataclass(frozen=True)
 class ReferenceConfig:
     """How the reference for the spray frame covers the foliage band, and how fast.
@@ -141,6 +156,9 @@ class ReferenceConfig:
             in_range = math.isfinite(value) and (value >= 0.0 if zero_ok else value > 0.0)
             what = "must be finite and >= 0" if zero_ok else "must be finite and positive"
             require(in_range, name, value, what)
+            if name in RATES:  # (a speed of 1e-300 m/s would plan a path of 1e300 steps)
+                unit = "m/s^2" if "accel" in name else "m/s"
+                require(value >= MIN_RATE, name, value, f"must be >= {MIN_RATE:g} {unit}")
         require(
             isinstance(self.boundary_pass, bool),
             "boundary_pass",

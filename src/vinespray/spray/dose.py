@@ -48,7 +48,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from vinespray.reference.config import CAP_MARGIN, PLAIN_DEFAULTS, ReferenceConfig
+from vinespray.errors import ConfigError
+from vinespray.reference.config import CAP_MARGIN, MIN_RATE, PLAIN_DEFAULTS, ReferenceConfig
 from vinespray.schema import require
 from vinespray.spray.flow import MAX_FLOW_SCALE, MIN_FLOW_SCALE
 from vinespray.spray.nozzle import BOUNDARY_SPEED_SHARE, NozzleConfig, stroke_geometry
@@ -204,7 +205,16 @@ def resolve_reference(
     for name, value in stroke_geometry(nozzle, boundary_pass=ref.boundary_pass).items():
         auto(name, value)
     width = float(fill.get("spray_width", ref.spray_width or 0.0))
-    auto("speed", round(nozzle.flow_l_per_s / (dose.l_per_m2 * width), 6))
+    dose_speed = nozzle.flow_l_per_s / (dose.l_per_m2 * width)
+    if ref.speed is None and dose_speed < MIN_RATE:
+        given = "ml_per_m2" if dose.ml_per_m2 is not None else "l_per_ha_lwa"
+        raise ConfigError(
+            f"dose.{given} = {getattr(dose, given) or DEFAULT_L_PER_HA_LWA:g}: the nozzle "
+            f"({nozzle.flow_l_per_min:g} L/min, strokes {width:g} m apart) would lay it only at "
+            f"{dose_speed:.2g} m/s (less than {MIN_RATE:g}); a dose that high needs a larger "
+            "nozzle.flow_l_per_min"
+        )
+    auto("speed", round(dose_speed, 6))
     vx_joint, vz_joint = joint_speed_limits(robot)
 
     def bound(name: str, lo: float, hi: float, *more: float, share: float = 1.0) -> None:
