@@ -13,6 +13,7 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 EXIT_FAILED_PASS = 1
+EXIT_NO_BEST = 1  # tune: no trial meets the quality bar (no best.yaml written)
 
 log = logging.getLogger(__name__)
 
@@ -147,4 +148,4 @@ def cmd_tune(args: argparse.Namespace) -> int:
         progress.close()
     write_tune(result, args.out)
     print(result.summary() + f" -> {args.out}/tune.md")
-    return 0
+    return 0 if result.best is not None else EXIT_NO_BEST  # (no best.yaml: nothing to run)
