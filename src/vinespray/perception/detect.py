@@ -68,6 +68,11 @@ class DetectionError(VinesprayError):
     """No row could be found in a cloud (or a setting is out of range)."""
 
 
+def _points(n: int) -> str:
+    """``n`` points, in words: "1 point", "0 points"."""
+    return f"{n} point" if n == 1 else f"{n} points"
+
+
 @dataclass(frozen=True)
 class DetectConfig:
     """Settings of :func:`detect_row` (lengths [m]; see the module docstring for each step)."""
@@ -301,7 +306,7 @@ def find_row_window(y: FloatArray, config: DetectConfig) -> tuple[float, float]:
     clear of the vehicle (step 2 of the module docstring)."""
     if y.size < 20:
         raise DetectionError(
-            f"no row found: only {y.size} points higher than {config.weed_height} m above the "
+            f"no row found: only {_points(y.size)} higher than {config.weed_height} m above the "
             f"ground and farther than {config.path_clearance} m from the path"
         )
     bin_w = 0.02
@@ -556,7 +561,7 @@ def detect_row(
     inside = (y >= y_lo) & (y <= y_hi) & (h >= cfg.weed_height) & (h <= cfg.max_height)
     rx, rh, ry = pts[inside, 0], h[inside], y[inside]
     if rx.size < 20:
-        raise DetectionError(f"no row found: only {rx.size} points in the nearest row")
+        raise DetectionError(f"no row found: only {_points(rx.size)} in the nearest row")
 
     step, spacing = _grid_step(rx, rh)
     if spacing:
