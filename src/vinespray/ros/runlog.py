@@ -56,6 +56,12 @@ class RosRunLog:
         #: [s] whole second of the first step's ROS time; the log's times are relative to it
         #: (0 on sim time; on wall time it keeps the CSV's 9 digits for the fraction)
         self.t0: float | None = None
+        #: [s] added to the steps' times since ROS time last went back, so that the log's time
+        #: keeps increasing (the report's deposit and read_log need it; the node stops safely
+        #: on such a jump, and its log must still read): each jump puts the next step one
+        #: control period after the step before it
+        self._shift = 0.0
+        self._last: float | None = None  # [s] log time of the last step
 
     @property
     def n(self) -> int:
@@ -74,14 +80,19 @@ class RosRunLog:
         latency_ms: float,
     ) -> Event | None:
         """Add the step at controller time ``now`` [s]; the :class:`Event` if the status or its
-        reason changed."""
+        reason changed. The log's times are ``now`` from :attr:`t0`, increasing even when ROS
+        time goes back (see ``_shift``; ``timing.csv`` is on the same times)."""
         if self.t0 is None:
             self.t0 = float(math.floor(now))
         now -= self.t0
+        if self._last is not None and now + self._shift <= self._last:  # ROS time went back
+            self._shift = self._last + self.parts.config.controller.control_dt - now
+        now += self._shift
+        self._last = now
         self._timing.append(
             [
                 now,
-                fb.t - self.t0 if fb is not None else math.nan,
+                fb.t - self.t0 + self._shift if fb is not None else math.nan,
                 float(fb_new),
                 float(extrapolated),
                 step_ms,
@@ -89,14 +100,14 @@ class RosRunLog:
             ]
         )
         if fb is not None:  # the log's times are relative to t0, its feedback's stamp too
-            fb = fb._replace(t=fb.t - self.t0)
+            fb = fb._replace(t=fb.t - self.t0 + self._shift)
         return self._recorder.record(now, fb, cmd)
 
     def record_plan(self, now: float, xz_world: FloatArray) -> None:
         """Keep the MPC plan published at controller time ``now`` [s] (for the bags): its
         planned spray positions, (N+1, 2) world [x, z] [m]."""
         if self.t0 is not None:
-            self.plans.append((now - self.t0, np.array(xz_world, dtype=float)))
+            self.plans.append((now - self.t0 + self._shift, np.array(xz_world, dtype=float)))
 
     def run(self) -> RunLog:
         """The recorded run (``wall_time_s`` from construction until now)."""
