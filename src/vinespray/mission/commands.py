@@ -15,8 +15,6 @@ log = logging.getLogger(__name__)
 EXIT_FAILED_PASS = 1
 EXIT_NO_BEST = 1  # tune: no trial meets the quality bar (no best.yaml written)
 
-log = logging.getLogger(__name__)
-
 
 def _executor_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
