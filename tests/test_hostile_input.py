@@ -760,3 +760,19 @@ def test_edit_refuses_a_photo_the_browser_cannot_show(
 
     write_png(tmp_path / "good.png", 4, 3)  # a real PNG passes
     assert photo(tmp_path / "good.png").kind == "image"
+
+
+@pytest.mark.parametrize("option", [[], ["--image"]])
+def test_edit_names_a_name_the_file_system_refuses(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    option: list[str],
+) -> None:
+    """vinespray edit <300 characters>.yaml (or --image) was an internal error 'OSError: [Errno
+    36] File name too long' from pathlib's is_dir, as validate, run and detect were."""
+    _no_server(monkeypatch)
+    monkeypatch.chdir(tmp_path)
+    name = "a" * 300 + (".png" if option else ".yaml")
+    code, out, err = run_cli(["edit", *option, name, "--no-browser"], capsys)
+    assert code == 2 and out == "" and "File name too long" in one_error(err)

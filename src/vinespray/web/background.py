@@ -66,12 +66,13 @@ def photo(path: str | Path) -> Background:
     if image.suffix.lower() not in IMAGE_TYPES:
         known = ", ".join(IMAGE_TYPES)
         raise VinesprayError(f"--image {image}: unknown image type (expected one of {known})")
-    if image.is_dir():
-        raise VinesprayError(f"--image {image}: is a folder, not a photo")
-    if not image.is_file():
-        raise VinesprayError(f"--image {image}: no such file")
-    from vinespray.io_util import read_bytes
+    from vinespray.io_util import path_kind, read_bytes
 
+    found = path_kind(image, what="photo", error=VinesprayError)  # (a name too long: one line)
+    if found == "folder":
+        raise VinesprayError(f"--image {image}: is a folder, not a photo")
+    if found == "missing":
+        raise VinesprayError(f"--image {image}: no such file")
     head = read_bytes(image, what="photo", error=VinesprayError)[:64]
     kind = IMAGE_TYPES[image.suffix.lower()]
     if not _looks_like(head, kind):

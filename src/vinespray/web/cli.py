@@ -74,6 +74,7 @@ def cmd_edit(args: argparse.Namespace) -> int:
         ) from None
 
     from vinespray.config import load_config, say_warnings
+    from vinespray.io_util import path_kind
     from vinespray.web import background as bg
     from vinespray.web.app import create_app
     from vinespray.web.paths import ROW_SUFFIXES, resolve_inside
@@ -96,14 +97,16 @@ def cmd_edit(args: argparse.Namespace) -> int:
                 "vinespray edit in a folder that holds the row (it saves only inside it)"
             )
         path = resolve_inside(root, relative)  # files are saved inside the folder only
-        if path.is_dir():
+        # (path_kind: a name the file system refuses is one line, not pathlib's OSError)
+        kind = path_kind(path, what="row file", error=VinesprayError)
+        if kind == "folder":
             raise VinesprayError(f"{args.row}: is a folder, not a row file")
         if path.suffix.lower() not in ROW_SUFFIXES:  # (it could never be saved)
             raise VinesprayError(
                 f"{args.row}: unknown row file type {path.suffix!r} (expected "
                 f"{', '.join(ROW_SUFFIXES)})"
             )
-        if not path.exists():
+        if kind == "missing":
             log.info("%s: no such file yet, starting with an empty row", args.row)
     elif back.detected is not None:
         row = back.detected
