@@ -206,10 +206,18 @@ def resolve_reference(
         auto(name, value)
     width = float(fill.get("spray_width", ref.spray_width or 0.0))
     dose_speed = nozzle.flow_l_per_s / (dose.l_per_m2 * width)
+    default_dose = dose.l_per_ha_lwa is None and dose.ml_per_m2 is None
+    if ref.speed is None and dose_speed < MIN_RATE and default_dose:
+        raise ConfigError(  # (both None: the default dose, so the nozzle is what was given)
+            f"nozzle.flow_l_per_min = {nozzle.flow_l_per_min:g}: it would lay the dose "
+            f"({DEFAULT_L_PER_HA_LWA:g} L/ha LWA, the default) only at {dose_speed:.2g} m/s with "
+            f"strokes {width:g} m apart (less than {MIN_RATE:g}); give a larger "
+            "nozzle.flow_l_per_min or a lower dose.l_per_ha_lwa"
+        )
     if ref.speed is None and dose_speed < MIN_RATE:
         given = "ml_per_m2" if dose.ml_per_m2 is not None else "l_per_ha_lwa"
         raise ConfigError(
-            f"dose.{given} = {getattr(dose, given) or DEFAULT_L_PER_HA_LWA:g}: the nozzle "
+            f"dose.{given} = {getattr(dose, given):g}: the nozzle "
             f"({nozzle.flow_l_per_min:g} L/min, strokes {width:g} m apart) would lay it only at "
             f"{dose_speed:.2g} m/s (less than {MIN_RATE:g}); a dose that high needs a larger "
             "nozzle.flow_l_per_min"
