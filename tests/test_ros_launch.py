@@ -398,3 +398,58 @@ def test_launch_values_are_typed_as_roslaunch_types_them(text: str) -> None:
     want = loader.convert_value(text, "auto")
     got = cli.launch_value(text)
     assert type(got) is type(want) and (got == want or (got != got and want != want)), (got, want)
+
+
+TYPED_LAUNCH = """<launch>
+  <arg name="row"/>
+  <arg name="offset" default="0.0"/>
+  <arg name="speed" default="1"/>
+  <node pkg="vinespray_ros" type="vinespray_node" name="robot" args="sim">
+    <param name="row" value="$(arg row)"/>
+    <param name="real_time_factor" type="double" value="$(arg speed)"/>
+  </node>
+  <node pkg="vinespray_ros" type="vinespray_node" name="spray_controller" args="controller">
+    <param name="row" type="str" value="$(arg row)"/>
+    <param name="odom_offset" type="double" value="$(arg offset)"/>
+  </node>
+</launch>
+"""
+
+
+@pytest.mark.parametrize(
+    "given",
+    [
+        ["offset:=1e3"],  # type="double": roslaunch gives 1000.0, which the node takes
+        ["speed:=2e0"],
+        ["offset:=far"],  # not a double: roslaunch itself refuses it, naming the param
+    ],
+)
+def test_a_params_own_type_is_the_one_the_check_types_it_by(
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+    given: list[str],
+) -> None:
+    """``<param type="double">`` is typed as roslaunch types it (``convert_value(text,
+    "double")``), not as one without a type: odom_offset:=1e3 was refused as the text '1e3'
+    ('expected a number') although roslaunch gives the node 1000.0."""
+    started: list[list[str]] = []
+    monkeypatch.setattr(cli, "_run_roslaunch", lambda file, argv: started.append(argv) or 0)
+    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    path = tmp_path / "typed.launch"
+    path.write_text(TYPED_LAUNCH)
+    code = cli.main(["launch", str(path), f"row:={SHORT_ROW}", *given])
+    errors = capsys.readouterr().err.splitlines()
+    assert code == 0 and len(started) == 1, errors
+
+
+@pytest.mark.parametrize(
+    ("text", "kind"),
+    [("1e3", "double"), ("7", "double"), ("1", "str"), ("x", "string"), ("12", "int"),
+     ("TRUE", "bool"), ("0", "boolean"), (" true ", "bool"), ("[1, 2]", "yaml")],
+)  # fmt: skip
+def test_typed_launch_values_are_typed_as_roslaunch_types_them(text: str, kind: str) -> None:
+    loader = pytest.importorskip("roslaunch.loader", reason="compared with ROS 1's roslaunch")
+    want = loader.convert_value(text, kind)
+    got = cli.launch_value(text, kind)
+    assert type(got) is type(want) and got == want, (got, want)

@@ -71,6 +71,7 @@ class LaunchNode(NamedTuple):
     name: str
     kind: str  # the first word of its args: "controller" or "sim"
     params: dict[str, str]  # its ``<param name=... value=...>``, ``$(arg ...)`` not substituted
+    types: dict[str, str]  # each param's ``type`` ("auto" when it has none)
     when: str  # its ``if`` ("": always)
     unless: str  # its ``unless`` ("": never)
 
@@ -103,6 +104,7 @@ def read_launch(path: Path) -> LaunchFile:
             name=n.get("name", ""),
             kind=((n.get("args") or "").split() or [""])[0],
             params={p.get("name", ""): p.get("value", "") for p in n.findall("param")},
+            types={p.get("name", ""): p.get("type", "auto") for p in n.findall("param")},
             when=n.get("if", ""),
             unless=n.get("unless", ""),
         )
@@ -289,21 +291,44 @@ def _check_real_time_factor(file: LaunchFile, values: dict[str, str]) -> None:
         )
 
 
-def launch_value(text: str) -> bool | int | float | str:
-    """A ``<param value=...>`` typed as roslaunch types a parameter without ``type=``
-    (``roslaunch.loader.convert_value(text, "auto")``): a float when it has a dot, an int when
-    it reads as one (no underscores), true/false in any case a bool, else the string. Written
-    here rather than imported so that the launch check is the same with and without ROS's
-    Python packages; ``tests/test_ros_launch.py`` compares it with roslaunch's."""
-    try:
-        if "." in text:
-            return float(text)
-        if "_" not in text:
-            return int(text)
-    except ValueError:
-        pass
-    word = text.lower()
-    return word == "true" if word in ("true", "false") else text
+def launch_value(text: str, kind: str = "auto") -> Any:
+    """A ``<param value=...>`` typed as roslaunch types a parameter of ``type=kind``
+    (``roslaunch.loader.convert_value(text, kind)``; ``auto`` without a type): for ``auto`` a
+    float when it has a dot, an int when it reads as one (no underscores), true/false in any case
+    a bool, else the string; ``str``, ``int``, ``double``, ``bool`` (true/false/1/0) and ``yaml``
+    as named. ValueError where roslaunch refuses the value (it says so itself). Written here
+    rather than imported so that the launch check is the same with and without ROS's Python
+    packages; ``tests/test_ros_launch.py`` compares it with roslaunch's."""
+    kind = kind.lower()
+    if kind == "auto":
+        try:
+            if "." in text:
+                return float(text)
+            if "_" not in text:
+                return int(text)
+        except ValueError:
+            pass
+        word = text.lower()
+        return word == "true" if word in ("true", "false") else text
+    if kind in ("str", "string"):
+        return text
+    if kind == "int":
+        return int(text)
+    if kind == "double":
+        return float(text)
+    if kind in ("bool", "boolean"):
+        word = text.lower().strip()
+        if word in ("true", "1", "false", "0"):
+            return word in ("true", "1")
+        raise ValueError(f"{text!r} is not a bool")
+    if kind == "yaml":
+        import yaml
+
+        try:
+            return yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ValueError(str(exc)) from None
+    raise ValueError(f"unknown type {kind!r}")
 
 
 def _check_node_settings(file: LaunchFile, values: dict[str, str]) -> None:
@@ -320,7 +345,14 @@ def _check_node_settings(file: LaunchFile, values: dict[str, str]) -> None:
         texts = {field: _substituted(text, file, values) for field, text in node.params.items()}
         if None in texts.values():
             continue  # a substitution only roslaunch can make: the node checks its settings
-        params = {field: launch_value(text) for field, text in texts.items() if text}
+        try:
+            params = {
+                field: launch_value(text, node.types[field])
+                for field, text in texts.items()
+                if text
+            }
+        except ValueError:
+            continue  # a value its type refuses: roslaunch names it before the node starts
         try:
             from_params(kinds[node.kind], params)
         except VinesprayError as exc:
