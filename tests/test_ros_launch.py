@@ -453,3 +453,35 @@ def test_typed_launch_values_are_typed_as_roslaunch_types_them(text: str, kind: 
     want = loader.convert_value(text, kind)
     got = cli.launch_value(text, kind)
     assert type(got) is type(want) and got == want, (got, want)
+
+
+ROSPARAM_LAUNCH = """<launch>
+  <arg name="row"/>
+  <param name="controller/log_dir" value="{log_dir}"/>
+  <node pkg="vinespray_ros" type="vinespray_node" name="robot" args="sim">
+    <param name="row" value="$(arg row)"/>
+    <param name="real_time_factor" value="0"/>
+    <rosparam>lockstep: true</rosparam>
+  </node>
+  <node pkg="vinespray_ros" type="vinespray_node" name="controller" args="controller">
+    <param name="row" value="$(arg row)"/>
+    <param name="bag" value="true"/>
+  </node>
+</launch>
+"""
+
+
+def test_settings_the_file_gives_elsewhere_are_not_taken_for_the_defaults(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """A node's ~lockstep from a <rosparam>, or its ~log_dir from a <param name="NODE/...">
+    outside it, is set by roslaunch: the check took the node's default (false, "") and refused
+    the valid file ('robot's ~real_time_factor = 0 with robot's ~lockstep = False (the node's
+    default)', '~bag = True: needs ~log_dir'), exit 2."""
+    started: list[list[str]] = []
+    monkeypatch.setattr(cli, "_run_roslaunch", lambda file, argv: started.append(argv) or 0)
+    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    path = tmp_path / "rosparam.launch"
+    path.write_text(ROSPARAM_LAUNCH.format(log_dir=tmp_path / "log"))
+    code = cli.main(["launch", str(path), f"row:={SHORT_ROW}"])
+    assert code == 0 and len(started) == 1, capsys.readouterr().err

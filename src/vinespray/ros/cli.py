@@ -74,6 +74,9 @@ class LaunchNode(NamedTuple):
     types: dict[str, str]  # each param's ``type`` ("auto" when it has none)
     when: str  # its ``if`` ("": always)
     unless: str  # its ``unless`` ("": never)
+    #: some of its parameters may come from where the launch check does not read them (a
+    #: ``<rosparam>``, a ``<param name="NODE/...">`` outside it): its settings are not checked
+    elsewhere: bool = False
 
 
 class LaunchFile(NamedTuple):
@@ -99,6 +102,18 @@ def read_launch(path: Path) -> LaunchFile:
         LaunchArg(a.get("name", ""), a.get("default", a.get("value")), a.get("doc", ""))
         for a in root.findall("arg")
     )
+    inside = {id(p) for n in root.iter("node") for p in n}
+    loose_rosparam = any(id(e) not in inside for e in root.iter("rosparam"))
+    loose = [p.get("name", "").lstrip("/") for p in root.iter("param") if id(p) not in inside]
+
+    def elsewhere(n: ElementTree.Element) -> bool:
+        own = f"{n.get('name', '')}/"
+        return (
+            loose_rosparam
+            or n.find("rosparam") is not None
+            or any(q.startswith(own) for q in loose)
+        )
+
     nodes = tuple(
         LaunchNode(
             name=n.get("name", ""),
@@ -107,6 +122,7 @@ def read_launch(path: Path) -> LaunchFile:
             types={p.get("name", ""): p.get("type", "auto") for p in n.findall("param")},
             when=n.get("if", ""),
             unless=n.get("unless", ""),
+            elsewhere=elsewhere(n),
         )
         for n in root.iter("node")
         if n.get("type") == "vinespray_node"
@@ -271,7 +287,7 @@ def _check_real_time_factor(file: LaunchFile, values: dict[str, str]) -> None:
 
     defaults: dict[str, Any] = {f.name: f.default for f in dataclasses.fields(SimNodeSettings)}
     for node in file.nodes:
-        if node.kind != "sim" or not _started(node, file, values):
+        if node.kind != "sim" or node.elsewhere or not _started(node, file, values):
             continue
         given = {f: node.params[f] for f in ("real_time_factor", "lockstep") if f in node.params}
         raw = {field: _substituted(text, file, values) for field, text in given.items()}
@@ -340,8 +356,8 @@ def _check_node_settings(file: LaunchFile, values: dict[str, str]) -> None:
 
     kinds: dict[str, type[Any]] = {"sim": SimNodeSettings, "controller": ControllerNodeSettings}
     for node in file.nodes:
-        if node.kind not in kinds or not _started(node, file, values):
-            continue
+        if node.kind not in kinds or node.elsewhere or not _started(node, file, values):
+            continue  # (a node whose settings the file also gives elsewhere: it checks them)
         texts = {field: _substituted(text, file, values) for field, text in node.params.items()}
         if None in texts.values():
             continue  # a substitution only roslaunch can make: the node checks its settings
