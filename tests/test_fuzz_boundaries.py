@@ -274,7 +274,12 @@ def test_fuzzed_editor_calls_answer_one_line_and_stay_in_the_folder(
     (root / "b.yaml").write_bytes(data.read_bytes())
     (root / "link").symlink_to(base)  # a link out of the folder
     session = EditorSession(root, row=load_row(root / "b.yaml"), path=root / "b.yaml")
-    jobs = Jobs(runner=lambda *args: {"finished": True})
+    good = {
+        "finished": True,
+        "tracking_mm": {"vs_reference": {"rms": {"total": 1.0}}},
+        "spray": {"coverage": 0.99},
+    }
+    jobs = Jobs(runner=lambda *args: good)  # (a good run's metrics: what run_problems reads)
     app = create_app(session, token="t", runs_dir=base / "runs", jobs=jobs)
     client = TestClient(app, headers={"Authorization": "Bearer t"}, raise_server_exceptions=False)
     res = client.post(call, content=json.dumps(body))

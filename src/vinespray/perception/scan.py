@@ -87,8 +87,9 @@ class ScanConfig:
             self.frame_spacing,
             f"expected {MIN_FRAME_SPACING:g} to {MAX_FRAME_SPACING:g} m between frames",
         )
+        seed_ok = isinstance(self.seed, int) and not isinstance(self.seed, bool)
         require(
-            isinstance(self.seed, int) and 0 <= self.seed < 2**32,
+            seed_ok and 0 <= self.seed < 2**32,
             "seed",
             self.seed,
             "expected an integer 0 to 2**32 - 1",
