@@ -269,6 +269,10 @@ BAD_LOGS = {
     "NaN time": (_edit_csv(lambda ls: _cell(ls, 2, "t", "nan")), "line 2: t = nan"),
     "time back": (_edit_csv(lambda ls: _cell(ls, 6, "t", "0")), "line 6: t = 0.0: must be greater"),
     "pump 0.5": (_edit_csv(lambda ls: _cell(ls, 6, "pump", "0.5")), "line 6: pump = 0.5"),
+    "pump 0.5 after a blank line": (  # the file's line 7, not the step's number
+        _edit_csv(lambda ls: _cell([*ls[:3], "", *ls[3:]], 7, "pump", "0.5")),
+        "line 7: pump = 0.5",
+    ),
     "column twice": (
         _edit_csv(lambda ls: ("\n".join([ls[0].replace(",tau,", ",t,"), *ls[1:]])).encode()),
         "line 1: column t appears twice",

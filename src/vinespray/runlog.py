@@ -370,8 +370,9 @@ def read_log(log_dir: str | Path) -> RunLog:
     config = load_config(folder / "config.yaml")
     row = load_row(folder / "row.yaml")
     csv_path = folder / "trajectory.csv"
-    columns = _unflatten(_read_trajectory(csv_path), csv_path)
-    _check_columns(columns, csv_path)
+    flat, lines = _read_trajectory(csv_path)
+    columns = _unflatten(flat, csv_path)
+    _check_columns(columns, csv_path, lines=lines)
     last = Status.from_code(columns["status"][-1])
     if meta["finished"] and last is not Status.FINISHED:
         raise LogError(
@@ -461,9 +462,10 @@ def _read_meta(path: Path) -> dict[str, Any]:
     }
 
 
-def _read_trajectory(path: Path) -> dict[str, FloatArray]:
-    """The flat columns of ``trajectory.csv``; a file that is not such a table (not UTF-8, a
-    line cut short, a cell that is no number, no steps) is one line naming the line."""
+def _read_trajectory(path: Path) -> tuple[dict[str, FloatArray], list[int]]:
+    """The flat columns of ``trajectory.csv`` and the file's line number of each step (blank
+    lines are skipped); a file that is not such a table (not UTF-8, a line cut short, a cell
+    that is no number, no steps) is one line naming the line."""
     import warnings
 
     from vinespray.io_util import read_text
@@ -490,7 +492,7 @@ def _read_trajectory(path: Path) -> dict[str, FloatArray]:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
-            return read_trajectory_csv(path)
+            return read_trajectory_csv(path), [number for number, _ in body]
     except ValueError:
         pass
     for number, line in body:
@@ -504,12 +506,12 @@ def _read_trajectory(path: Path) -> dict[str, FloatArray]:
     raise LogError(f"{path}: not a trajectory table")
 
 
-def _check_columns(columns: dict[str, FloatArray], path: Path) -> None:
+def _check_columns(columns: dict[str, FloatArray], path: Path, *, lines: list[int]) -> None:
     """The columns every step needs: ``t`` and ``tau`` finite and ``t`` increasing, ``status`` a
     status code, ``pump`` 0 or 1; one line naming the first line (step) that is not."""
 
     def fail(k: int, name: str, what: str) -> LogError:
-        return LogError(f"{path}: line {k + 2}: {name} = {float(columns[name][k])!r}: {what}")
+        return LogError(f"{path}: line {lines[k]}: {name} = {float(columns[name][k])!r}: {what}")
 
     for name in ("t", "tau", "status", "pump"):
         bad = np.flatnonzero(~np.isfinite(columns[name]))
