@@ -485,3 +485,33 @@ def test_settings_the_file_gives_elsewhere_are_not_taken_for_the_defaults(
     path.write_text(ROSPARAM_LAUNCH.format(log_dir=tmp_path / "log"))
     code = cli.main(["launch", str(path), f"row:={SHORT_ROW}"])
     assert code == 0 and len(started) == 1, capsys.readouterr().err
+
+
+GROUP_LAUNCH = """<launch>
+  <arg name="row"/>
+  <arg name="fast" default="false"/>
+  <group if="$(arg fast)">
+    <node pkg="vinespray_ros" type="vinespray_node" name="robot" args="sim">
+      <param name="row" value="$(arg row)"/>
+      <param name="real_time_factor" value="0"/>
+    </node>
+  </group>
+  <node pkg="vinespray_ros" type="vinespray_node" name="controller" args="controller">
+    <param name="row" value="$(arg row)"/>
+  </node>
+</launch>
+"""
+
+
+def test_a_node_in_a_group_is_left_to_check_its_own_settings(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    """The group's ``if`` is false: roslaunch does not start the too-fast robot; the check,
+    which reads a node's own if/unless only, must not refuse the file for it."""
+    started: list[list[str]] = []
+    monkeypatch.setattr(cli, "_run_roslaunch", lambda file, argv: started.append(argv) or 0)
+    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    path = tmp_path / "group.launch"
+    path.write_text(GROUP_LAUNCH)
+    code = cli.main(["launch", str(path), f"row:={SHORT_ROW}"])
+    assert code == 0 and len(started) == 1, capsys.readouterr().err

@@ -74,8 +74,9 @@ class LaunchNode(NamedTuple):
     types: dict[str, str]  # each param's ``type`` ("auto" when it has none)
     when: str  # its ``if`` ("": always)
     unless: str  # its ``unless`` ("": never)
-    #: some of its parameters may come from where the launch check does not read them (a
-    #: ``<rosparam>``, a ``<param name="NODE/...">`` outside it): its settings are not checked
+    #: some of its parameters or conditions may come from where the launch check does not read
+    #: them (a ``<rosparam>``, a ``<param name="NODE/...">`` outside it, an enclosing
+    #: ``<group>``): its settings are not checked
     elsewhere: bool = False
 
 
@@ -103,6 +104,8 @@ def read_launch(path: Path) -> LaunchFile:
         for a in root.findall("arg")
     )
     inside = {id(p) for n in root.iter("node") for p in n}
+    # a node in a <group> (its if/unless, its ns) is left to check its own settings
+    grouped = {id(n) for g in root.iter("group") for n in g.iter("node")}
     loose_rosparam = any(id(e) not in inside for e in root.iter("rosparam"))
     loose = [p.get("name", "").lstrip("/") for p in root.iter("param") if id(p) not in inside]
 
@@ -110,6 +113,7 @@ def read_launch(path: Path) -> LaunchFile:
         own = f"{n.get('name', '')}/"
         return (
             loose_rosparam
+            or id(n) in grouped
             or n.find("rosparam") is not None
             or any(q.startswith(own) for q in loose)
         )
