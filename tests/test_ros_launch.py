@@ -72,6 +72,15 @@ def fake_roslaunch(monkeypatch: pytest.MonkeyPatch) -> type[_FakeParent]:
     return _FakeParent
 
 
+def _roslaunch_recorded(monkeypatch: pytest.MonkeyPatch) -> list[list[str]]:
+    """roslaunch replaced by a recorder of its arguments (it would start ROS): the list it
+    appends each launch's ``name:=value`` arguments to."""
+    started: list[list[str]] = []
+    monkeypatch.setattr(cli, "_run_roslaunch", lambda file, argv: started.append(argv) or 0)
+    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    return started
+
+
 def _launch_command(tmp_path: Path, args: list[str]) -> subprocess.CompletedProcess[str]:
     """``vinespray-ros launch ARGS`` as a process, with no roslaunch on its PATH, so that a
     launch that passes the argument check by mistake fails at once instead of starting ROS."""
@@ -360,9 +369,7 @@ def test_a_bad_node_setting_is_refused_before_anything_starts(
 
 def test_good_node_settings_reach_roslaunch(monkeypatch: pytest.MonkeyPatch) -> None:
     pytest.importorskip("roslaunch.loader", reason="ROS 1's roslaunch types the parameters")
-    started: list[list[str]] = []
-    monkeypatch.setattr(cli, "_run_roslaunch", lambda file, argv: started.append(argv) or 0)
-    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    started = _roslaunch_recorded(monkeypatch)
     given = ["plant:=physics", "real_time_factor:=2", "exit_when_done:=true", "bag:=false"]
     assert cli.main(["launch", "sim.launch", f"row:={SHORT_ROW}", *given]) == 0
     assert started == [[f"row:={SHORT_ROW}", *given]]
@@ -433,9 +440,7 @@ def test_a_params_own_type_is_the_one_the_check_types_it_by(
     """``<param type="double">`` is typed as roslaunch types it (``convert_value(text,
     "double")``), not as one without a type: odom_offset:=1e3 was refused as the text '1e3'
     ('expected a number') although roslaunch gives the node 1000.0."""
-    started: list[list[str]] = []
-    monkeypatch.setattr(cli, "_run_roslaunch", lambda file, argv: started.append(argv) or 0)
-    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    started = _roslaunch_recorded(monkeypatch)
     path = tmp_path / "typed.launch"
     path.write_text(TYPED_LAUNCH)
     code = cli.main(["launch", str(path), f"row:={SHORT_ROW}", *given])
@@ -478,9 +483,7 @@ def test_settings_the_file_gives_elsewhere_are_not_taken_for_the_defaults(
     outside it, is set by roslaunch: the check took the node's default (false, "") and refused
     the valid file ('robot's ~real_time_factor = 0 with robot's ~lockstep = False (the node's
     default)', '~bag = True: needs ~log_dir'), exit 2."""
-    started: list[list[str]] = []
-    monkeypatch.setattr(cli, "_run_roslaunch", lambda file, argv: started.append(argv) or 0)
-    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    started = _roslaunch_recorded(monkeypatch)
     path = tmp_path / "rosparam.launch"
     path.write_text(ROSPARAM_LAUNCH.format(log_dir=tmp_path / "log"))
     code = cli.main(["launch", str(path), f"row:={SHORT_ROW}"])
@@ -508,9 +511,7 @@ def test_a_node_in_a_group_is_left_to_check_its_own_settings(
 ) -> None:
     """The group's ``if`` is false: roslaunch does not start the too-fast robot; the check,
     which reads a node's own if/unless only, must not refuse the file for it."""
-    started: list[list[str]] = []
-    monkeypatch.setattr(cli, "_run_roslaunch", lambda file, argv: started.append(argv) or 0)
-    monkeypatch.setattr(cli.shutil, "which", lambda name: f"/usr/bin/{name}")
+    started = _roslaunch_recorded(monkeypatch)
     path = tmp_path / "group.launch"
     path.write_text(GROUP_LAUNCH)
     code = cli.main(["launch", str(path), f"row:={SHORT_ROW}"])
