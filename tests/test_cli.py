@@ -245,7 +245,7 @@ def test_figure5_refuses_another_commands_folder(
 @pytest.mark.parametrize(
     ("section", "value", "needle"),
     [
-        ("sim: {seed: -1}", -1, "sim.seed = -1: expected an integer from 0 to 2**32 - 1"),
+        ("sim: {seed: -1}", -1, "sim.seed = -1: expected an integer 0 to 2**32 - 1"),
         ("sim: {seed: 4294967296}", 2**32, "sim.seed = 4294967296"),
         ("mpc: {horizon: 100000000}", 10**8, "mpc.horizon = 100000000: expected 1 to 2000"),
         ("reference: {speed: 1.0e-300}", 0, "reference.speed = 1e-300: must be >= 0.001 m/s"),

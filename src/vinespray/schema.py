@@ -136,3 +136,17 @@ def require(condition: bool, field: str, value: Any, what: str) -> None:
     """Raise :class:`ConfigError` naming ``field`` and ``value`` unless ``condition`` holds."""
     if not condition:
         raise _fail(field, value, what)
+
+
+SEED_RANGE = "an integer 0 to 2**32 - 1"
+"""What a random seed may be (numpy's and MuJoCo's generators take 32 bits)."""
+
+
+def is_seed(value: Any) -> bool:
+    """Whether ``value`` is a random seed: an int (not a bool) in ``[0, 2**32)``."""
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < 2**32
+
+
+def require_seed(field: str, value: Any) -> None:
+    """Raise :class:`ConfigError` naming ``field`` unless ``value`` :func:`is_seed`."""
+    require(is_seed(value), field, value, f"expected {SEED_RANGE}")

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from vinespray.schema import require
+from vinespray.schema import require, require_seed
 
 
 class FaultKind(enum.StrEnum):
@@ -93,13 +93,7 @@ class SimConfig:
     faults: tuple[FaultConfig, ...] = ()  # injected faults: kind, start [s], duration [s], ...
 
     def __post_init__(self) -> None:
-        seed_ok = isinstance(self.seed, int) and not isinstance(self.seed, bool)
-        require(
-            seed_ok and 0 <= self.seed < 2**32,
-            "seed",
-            self.seed,
-            "expected an integer from 0 to 2**32 - 1",
-        )
+        require_seed("seed", self.seed)
         require(
             math.isfinite(self.physics_dt) and 1e-4 <= self.physics_dt <= 0.01,
             "physics_dt",

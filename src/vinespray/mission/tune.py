@@ -36,6 +36,7 @@ from vinespray.io_util import atomic_write, check_replaceable, make_dirs
 from vinespray.mission.executors import Executor, SerialExecutor
 from vinespray.mission.mission import PassTask, execute, pass_key
 from vinespray.row.model import Row
+from vinespray.schema import SEED_RANGE, is_seed
 from vinespray.spray.nozzle import (
     BOUNDARY_SPEED_SHARE,
     EDGE_OFFSETS_PER_RADIUS,
@@ -228,8 +229,8 @@ def run_tune(
     optuna = import_optuna()
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
         raise TuneError(f"--trials = {trials!r}: expected an integer >= 1")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
-        raise TuneError(f"--seed = {seed!r}: expected an integer 0 to 2**32 - 1")
+    if not is_seed(seed):
+        raise TuneError(f"--seed = {seed!r}: expected {SEED_RANGE}")
     if not rows:
         raise TuneError("tune needs at least one row")
     out = Path(out)

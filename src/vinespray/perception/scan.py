@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 from vinespray.errors import VinesprayError, one_line
 from vinespray.perception.scene import ROBOT_GROUP, SceneConfig, build_scene
 from vinespray.row.model import Row
-from vinespray.schema import require
+from vinespray.schema import require, require_seed
 
 log = logging.getLogger(__name__)
 
@@ -87,13 +87,7 @@ class ScanConfig:
             self.frame_spacing,
             f"expected {MIN_FRAME_SPACING:g} to {MAX_FRAME_SPACING:g} m between frames",
         )
-        seed_ok = isinstance(self.seed, int) and not isinstance(self.seed, bool)
-        require(
-            seed_ok and 0 <= self.seed < 2**32,
-            "seed",
-            self.seed,
-            "expected an integer 0 to 2**32 - 1",
-        )
+        require_seed("seed", self.seed)
         require(0 < self.min_depth < self.max_depth, "min_depth", self.min_depth, "< max_depth")
         require(self.noise_1m >= 0, "noise_1m", self.noise_1m, "must be >= 0 [m]")
         for name in ("edge_dropout", "dropout"):
