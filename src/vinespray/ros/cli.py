@@ -337,10 +337,10 @@ def launch_value(text: str, kind: str = "auto") -> Any:
     if kind == "double":
         return float(text)
     if kind in ("bool", "boolean"):
-        word = text.lower().strip()
-        if word in ("true", "1", "false", "0"):
-            return word in ("true", "1")
-        raise ValueError(f"{text!r} is not a bool")
+        flag = _launch_bool(text)  # (as roslaunch reads if= too)
+        if flag is None:
+            raise ValueError(f"{text!r} is not a bool")
+        return flag
     if kind == "yaml":
         import yaml
 
